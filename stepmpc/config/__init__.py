@@ -14,12 +14,14 @@ from typing import Any
 
 from .loader import ConfigError, build_section, load_section as _load_file, read_toml, to_plain
 from .robot import RobotConfig
+from .tsc import TscConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 # section name -> (file name in the config directory, dataclass)
 SECTIONS: dict[str, tuple[str, type]] = {
     "robot": ("robot.toml", RobotConfig),
+    "tsc": ("tsc.toml", TscConfig),
 }
 
 

@@ -1,0 +1,289 @@
+"""Task-space control: the full-body QP that turns planned motion into joint torques.
+
+Ding et al. 2022, sec. III-A, tracks the LMPC's plan with the task-space controller of Wensing and
+Orin (2013) on the full-body dynamics, eq. (14):
+
+    H(q) qdd + C(q, qd) = S_a^T tau + J_c(q)^T w.
+
+Decision variable z = [qdd (nv = 24), w_left (6), w_right (6)]: the generalised acceleration and
+each foot's contact wrench, force and moment about the sole point {F}, in world axes. The QP, in
+OSQP's standard form
+
+    minimise  1/2 z^T P z + q^T z   subject to  l <= A z <= u,
+
+has a cost that is the weighted sum of squared task residuals |A_t z - b_t|^2 (CoM acceleration,
+torso orientation, swing foot, wrench near the reference, posture, small |qdd|^2), and rows
+
+    floating base   H_b qdd - J_c,b^T w = -C_b                (the unactuated rows of eq. (14))
+    torques         -tau_max - C_a <= H_a qdd - J_c,a^T w <= tau_max - C_a
+    contact         S_F R^T (J_c qdd + Jdot_c qd + d J_c qd) = 0  per stance foot; the line foot
+                    is free to roll about its own x axis, so the roll row is left out
+    wrench cone     eq. (12) and (13) in the foot frame, per foot; a swing foot's wrench is 0.
+
+Every matrix is dense with a fixed pattern: OSQP is set up once and then only `update`d, warm
+started from the previous solution. Units SI; world frame x forward, y left, z up; q and v in
+Pinocchio's convention (see `stepmpc.model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import pinocchio as pin
+import scipy.sparse as sp
+
+from stepmpc.config.tsc import TscConfig
+from stepmpc.model import SIDES, RobotModel
+
+WRENCH = 6  # per foot: force (3) and moment (3)
+CONTACT_ROWS = (0, 1, 2, 4, 5)  # foot-frame rows of a line contact: no roll (Ding et al. 2022, sec. II-D)
+CONE_ROWS = 12
+_WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass
+class FootTarget:
+    """Desired motion of a swing foot's sole frame {F}, world frame: position (m), velocity (m/s),
+    acceleration (m/s^2) and orientation (rotation matrix sole -> world)."""
+
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+
+@dataclass
+class TscReference:
+    """What the TSC tracks this tick; world frame, SI.
+
+    `contact` says which feet are in stance; `swing` holds a target for every foot that is not;
+    `wrench` the reference wrench per stance foot (force N, moment N m about its sole point, world
+    axes), for example the LMPC's u; `joint_positions` the posture target (rad, 18)."""
+
+    contact: dict[str, bool]
+    com_position: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    torso_rotation: np.ndarray  # base -> world
+    torso_angular_velocity: np.ndarray  # world, rad/s
+    joint_positions: np.ndarray
+    wrench: dict[str, np.ndarray]
+    swing: dict[str, FootTarget] = field(default_factory=dict)
+    torso_angular_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass
+class TscResult:
+    """The QP's answer: joint torques (N m, 18), qdd (24), wrenches per foot (world axes, about the
+    sole point), whether the QP solved, OSQP's status text and iteration count."""
+
+    tau: np.ndarray
+    qdd: np.ndarray
+    wrench: dict[str, np.ndarray]
+    ok: bool
+    status: str
+    iterations: int
+
+
+def line_foot_cone(friction: float, toe_length: float, heel_length: float) -> np.ndarray:
+    """The 12 x 6 matrix C of the line-foot contact wrench cone in the foot frame {F} (Ding et al.
+    2022, eq. (12), (13)), for wF = [fx, fy, fz, mx, my, mz]: row 0 is fz (bounded by
+    [fz_min, fz_max]), row 5 is mx (= 0), every other row reads C_i wF <= 0 (see `cone_bounds`)."""
+    mu, lt, lh = friction, toe_length, heel_length
+    c = np.zeros((CONE_ROWS, WRENCH))
+    c[0] = [0, 0, 1, 0, 0, 0]
+    c[1] = [1, 0, -mu, 0, 0, 0]  # fx <= mu fz
+    c[2] = [-1, 0, -mu, 0, 0, 0]  # -fx <= mu fz
+    c[3] = [0, 1, -mu, 0, 0, 0]
+    c[4] = [0, -1, -mu, 0, 0, 0]
+    c[5] = [0, 0, 0, 1, 0, 0]  # m_x = 0: a line carries no roll moment
+    c[6] = [0, 0, -lh, 0, 1, 0]  # m_y <= fz l_h
+    c[7] = [0, 0, -lt, 0, -1, 0]  # -m_y <= fz l_t
+    # Eq. (13) split into heel and toe forces: F_y^h = (l_t fy - mz)/L, F_z^h = (my + l_t fz)/L,
+    # F_y^t = (mz + l_h fy)/L, F_z^t = (l_h fz - my)/L (L = l_h + l_t); |F_y^h| <= mu F_z^h and
+    # |F_y^t| <= mu F_z^t are four linear bounds on m_z.
+    c[8] = [0, lt, -mu * lt, 0, -mu, -1]
+    c[9] = [0, -lt, -mu * lt, 0, -mu, 1]
+    c[10] = [0, lh, -mu * lh, 0, mu, 1]
+    c[11] = [0, -lh, -mu * lh, 0, mu, -1]
+    return c
+
+
+def cone_bounds(in_contact: bool, fz_min: float, fz_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the 12 cone rows; a foot not in contact gets fz = 0, which with
+    the other rows forces its whole wrench to zero."""
+    lower = np.full(CONE_ROWS, -np.inf)
+    upper = np.zeros(CONE_ROWS)
+    lower[5] = 0.0
+    lower[0], upper[0] = (fz_min, fz_max) if in_contact else (0.0, 0.0)
+    return lower, upper
+
+
+def _rotation_block(rotation: np.ndarray) -> np.ndarray:
+    """blockdiag(R^T, R^T): a world-axes wrench or twist into the frame whose axes R holds."""
+    block = np.zeros((6, 6))
+    block[:3, :3] = block[3:, 3:] = rotation.T
+    return block
+
+
+class TaskSpaceController:
+    """The TSC QP (see module docstring) for one robot, set up once and re-solved every tick."""
+
+    def __init__(self, model: RobotModel, cfg: TscConfig):
+        self.model = model
+        self.cfg = cfg
+        self.nv = model.nv
+        self.n = self.nv + WRENCH * len(SIDES)
+        nj = model.n_joints
+        self.rows_base = slice(0, 6)
+        self.rows_torque = slice(6, 6 + nj)
+        start = 6 + nj
+        self.rows_contact = {side: slice(start + 5 * i, start + 5 * (i + 1)) for i, side in enumerate(SIDES)}
+        start += 5 * len(SIDES)
+        self.rows_cone = {side: slice(start + CONE_ROWS * i, start + CONE_ROWS * (i + 1))
+                          for i, side in enumerate(SIDES)}
+        self.m = start + CONE_ROWS * len(SIDES)
+        self.cols_wrench = {side: slice(self.nv + WRENCH * i, self.nv + WRENCH * (i + 1))
+                            for i, side in enumerate(SIDES)}
+        foot = model.robot.foot
+        self.cone = line_foot_cone(cfg.contact.friction, foot.toe_length, foot.heel_length)
+        self.tau_max = np.array([j.effort_limit for j in model.robot.actuated_joints])
+        # Fixed dense patterns: A full, P upper triangle, both in CSC (column-major) order.
+        self._a_indices = np.tile(np.arange(self.m), self.n)
+        self._a_indptr = np.arange(0, self.m * self.n + 1, self.m)
+        cols, rows = np.tril_indices(self.n)
+        self._p_rows, self._p_cols = rows, cols
+        self._p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, self.n + 1))])
+        self._solver: osqp.OSQP | None = None
+        self._data = model.model.createData()
+        self._zero_v = np.zeros(self.nv)
+
+    def _kinematics(self, q: np.ndarray, v: np.ndarray) -> dict:
+        """Everything the QP needs from Pinocchio, one pass: H, C, CoM Jacobian and drift, and per
+        foot the sole Jacobian (world axes), its drift acceleration, velocity and pose."""
+        model, data = self.model.model, self._data
+        pin.computeAllTerms(model, data, q, v)  # H (with armature), C, joint Jacobians, CoM Jacobian
+        pin.centerOfMass(model, data, q, v, self._zero_v)  # second-order kinematics with qdd = 0: drifts
+        pin.updateFramePlacements(model, data)
+        feet = {}
+        for side in SIDES:
+            fid = self.model.feet[side].sole
+            jac = pin.getFrameJacobian(model, data, fid, _WORLD)
+            drift = pin.getFrameClassicalAcceleration(model, data, fid, _WORLD).vector
+            feet[side] = dict(jac=jac, drift=drift.copy(), twist=jac @ v, pose=data.oMf[fid])
+        return dict(H=data.M, C=data.nle, Jcom=data.Jcom, com=data.com[0].copy(), vcom=data.vcom[0].copy(),
+                    com_drift=data.acom[0].copy(), base_rotation=data.oMi[1].rotation.copy(), feet=feet)
+
+    def _constraints(self, kin: dict, v: np.ndarray, contact: dict[str, bool]):
+        cfg = self.cfg.contact
+        a = np.zeros((self.m, self.n))
+        lower = np.empty(self.m)
+        upper = np.empty(self.m)
+        H, C = kin["H"], kin["C"]
+        a[self.rows_base, : self.nv] = H[:6]
+        a[self.rows_torque, : self.nv] = H[6:]
+        lower[self.rows_base] = upper[self.rows_base] = -C[:6]
+        lower[self.rows_torque] = -self.tau_max - C[6:]
+        upper[self.rows_torque] = self.tau_max - C[6:]
+        for side in SIDES:
+            foot = kin["feet"][side]
+            jac, cols = foot["jac"], self.cols_wrench[side]
+            a[self.rows_base, cols] = -jac[:, :6].T
+            a[self.rows_torque, cols] = -jac[:, 6:].T
+            to_foot = _rotation_block(foot["pose"].rotation)[list(CONTACT_ROWS)]
+            rows = self.rows_contact[side]
+            a[rows, : self.nv] = to_foot @ jac
+            if contact[side]:
+                lower[rows] = upper[rows] = -to_foot @ (foot["drift"] + cfg.damping * foot["twist"])
+            else:
+                lower[rows], upper[rows] = -np.inf, np.inf
+            rows = self.rows_cone[side]
+            a[rows, cols] = self.cone @ _rotation_block(foot["pose"].rotation)
+            lower[rows], upper[rows] = cone_bounds(contact[side], cfg.fz_min, cfg.fz_max)
+        return a, lower, upper
+
+    def _cost(self, kin: dict, q: np.ndarray, v: np.ndarray, ref: TscReference):
+        """P and q of the weighted least squares over the tasks (Wensing and Orin 2013)."""
+        cfg = self.cfg
+        nv = self.nv
+        p = np.zeros((self.n, self.n))
+        lin = np.zeros(self.n)
+        pq = p[:nv, :nv]
+
+        def task(jac: np.ndarray, target: np.ndarray, weight: float) -> None:
+            # weight |jac qdd - target|^2
+            pq[...] += weight * jac.T @ jac
+            lin[:nv] -= weight * jac.T @ target
+
+        g = cfg.com
+        com_acc = (ref.com_acceleration + g.kp * (ref.com_position - kin["com"])
+                   + g.kd * (ref.com_velocity - kin["vcom"]))
+        task(kin["Jcom"], com_acc - kin["com_drift"], g.weight)
+
+        g = cfg.torso
+        rot = kin["base_rotation"]
+        omega = rot @ v[3:6]
+        err = rot @ pin.log3(rot.T @ ref.torso_rotation)
+        alpha = ref.torso_angular_acceleration + g.kp * err + g.kd * (ref.torso_angular_velocity - omega)
+        jac = np.zeros((3, nv))
+        jac[:, 3:6] = rot  # world angular acceleration of the base = R * d(omega_base)/dt
+        task(jac, alpha, g.weight)
+
+        g = cfg.swing_foot
+        for side, target in ref.swing.items():
+            if ref.contact[side]:
+                continue
+            foot = kin["feet"][side]
+            pose, twist = foot["pose"], foot["twist"]
+            acc = np.empty(6)
+            acc[:3] = (target.acceleration + g.kp * (target.position - pose.translation)
+                       + g.kd * (target.velocity - twist[:3]))
+            acc[3:] = g.kp * (pose.rotation @ pin.log3(pose.rotation.T @ target.rotation)) - g.kd * twist[3:]
+            task(foot["jac"], acc - foot["drift"], g.weight)
+
+        g = cfg.posture
+        joint_acc = g.kp * (ref.joint_positions - q[7:]) - g.kd * v[6:]
+        pq[6:, 6:] += g.weight * np.eye(nv - 6)
+        lin[6:nv] -= g.weight * joint_acc
+
+        pq[...] += cfg.qdd_regularisation * np.eye(nv)
+        for side in SIDES:
+            cols = self.cols_wrench[side]
+            p[cols, cols] += cfg.wrench_weight * np.eye(WRENCH)
+            reference = ref.wrench.get(side, np.zeros(WRENCH)) if ref.contact[side] else np.zeros(WRENCH)
+            lin[cols] -= cfg.wrench_weight * reference
+        return p, lin
+
+    def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
+        """Solve the QP for state (q, v) (Pinocchio convention) and the reference; the torques
+        are tau = H_a qdd + C_a - J_c,a^T w (the actuated rows of eq. (14)), N m."""
+        missing = [side for side in SIDES if not ref.contact[side] and side not in ref.swing]
+        if missing:
+            raise ValueError(f"no swing target for foot {missing[0]!r}, which is not in contact")
+        kin = self._kinematics(q, v)
+        a, lower, upper = self._constraints(kin, v, ref.contact)
+        p, lin = self._cost(kin, q, v, ref)
+        a_values = a.ravel(order="F")
+        p_values = p[self._p_rows, self._p_cols]
+        if self._solver is None:
+            self._solver = osqp.OSQP()
+            s = self.cfg.solver
+            self._solver.setup(
+                P=sp.csc_matrix((p_values, self._p_rows, self._p_indptr), shape=(self.n, self.n)),
+                q=lin, A=sp.csc_matrix((a_values, self._a_indices, self._a_indptr), shape=(self.m, self.n)),
+                l=lower, u=upper, verbose=False, warm_starting=True, polishing=False,
+                max_iter=s.max_iter, eps_abs=s.eps_abs, eps_rel=s.eps_rel, check_termination=10)
+        else:
+            self._solver.update(q=lin, l=lower, u=upper, Px=p_values, Ax=a_values)
+        result = self._solver.solve(raise_error=False)
+        ok = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        z = result.x if ok else np.zeros(self.n)
+        qdd = z[: self.nv]
+        wrench = {side: z[self.cols_wrench[side]].copy() for side in SIDES}
+        tau = kin["H"][6:] @ qdd + kin["C"][6:]
+        for side in SIDES:
+            tau -= kin["feet"][side]["jac"][:, 6:].T @ wrench[side]
+        return TscResult(tau=np.clip(tau, -self.tau_max, self.tau_max), qdd=qdd.copy(), wrench=wrench, ok=ok,
+                         status=result.info.status, iterations=int(result.info.iter))

@@ -1,0 +1,125 @@
+"""Task-space controller QP without physics: eq. (14), contact and cone constraints, limits."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from stepmpc.model import GRAVITY, SIDES
+from stepmpc.runtime.tsc import FootTarget, TaskSpaceController, TscReference, cone_bounds, line_foot_cone
+
+
+@pytest.fixture(scope="module")
+def tsc(robot_model, config):
+    return TaskSpaceController(robot_model, config.tsc)
+
+
+def standing_reference(robot_model, q, contact, swing=None):
+    weight = robot_model.total_mass * GRAVITY / sum(contact.values())
+    return TscReference(
+        contact=contact, com_position=robot_model.com(q), com_velocity=np.zeros(3), com_acceleration=np.zeros(3),
+        torso_rotation=np.eye(3), torso_angular_velocity=np.zeros(3), joint_positions=q[7:].copy(),
+        wrench={s: np.array([0, 0, weight, 0, 0, 0.0]) for s in SIDES if contact[s]}, swing=swing or {})
+
+
+def check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result):
+    """Eq. (14) holds, stance feet do not accelerate, wrenches sit in the line-foot cone."""
+    model, data = robot_model.model, robot_model.model.createData()
+    h = pin.crba(model, data, q)
+    h = np.triu(h) + np.triu(h, 1).T
+    c = pin.nonLinearEffects(model, data, q, v)
+    pin.computeJointJacobians(model, data, q)
+    pin.forwardKinematics(model, data, q, v, result.qdd)
+    pin.updateFramePlacements(model, data)
+    generalised = np.concatenate([np.zeros(6), result.tau])
+    foot = robot_model.robot.foot
+    cone = line_foot_cone(tsc.cfg.contact.friction, foot.toe_length, foot.heel_length)
+    for side in SIDES:
+        fid = robot_model.feet[side].sole
+        jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        generalised += jac.T @ result.wrench[side]
+        rot = data.oMf[fid].rotation
+        wrench_foot = np.concatenate([rot.T @ result.wrench[side][:3], rot.T @ result.wrench[side][3:]])
+        lower, upper = cone_bounds(ref.contact[side], tsc.cfg.contact.fz_min, tsc.cfg.contact.fz_max)
+        scale = max(1.0, wrench_foot[2])
+        assert np.all(cone @ wrench_foot <= upper + 1e-3 * scale), side
+        assert np.all(cone @ wrench_foot >= lower - 1e-3 * scale), side
+        if ref.contact[side]:
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            twist = jac @ v
+            acc_foot = np.concatenate([rot.T @ acc.linear, rot.T @ acc.angular])
+            acc_foot += tsc.cfg.contact.damping * np.concatenate([rot.T @ twist[:3], rot.T @ twist[3:]])
+            assert np.abs(acc_foot[[0, 1, 2, 4, 5]]).max() < 1e-2, side  # the damped contact constraint
+        else:
+            assert np.abs(result.wrench[side]).max() < 1e-3, side
+    np.testing.assert_allclose(h @ result.qdd + c, generalised, atol=0.05 * robot_model.total_mass * 1e-2 + 1e-2)
+    assert np.all(np.abs(result.tau) <= tsc.tau_max + 1e-9)
+
+
+def test_line_foot_cone_accepts_heel_toe_forces_inside_friction_and_refuses_others(robot):
+    foot = robot.foot
+    mu = 0.6
+    cone = line_foot_cone(mu, foot.toe_length, foot.heel_length)
+    heel = np.array([-foot.heel_length, 0, 0])
+    toe = np.array([foot.toe_length, 0, 0])
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        fz_h, fz_t = rng.uniform(0, 100, 2)
+        f_h = np.array([*rng.uniform(-mu, mu, 2) * fz_h / np.sqrt(2), fz_h])
+        f_t = np.array([*rng.uniform(-mu, mu, 2) * fz_t / np.sqrt(2), fz_t])
+        wrench = np.concatenate([f_h + f_t, np.cross(heel, f_h) + np.cross(toe, f_t)])
+        assert np.all(cone[[1, 2, 3, 4, 6, 7, 8, 9, 10, 11]] @ wrench <= 1e-9)
+        assert abs(wrench[3]) < 1e-12
+    # All the load on the heel, its lateral force beyond friction: some m_z row must refuse it.
+    f_h = np.array([0, 0.8 * 100, 100.0])
+    f_t = np.array([0, -0.75 * 100, 1.0])
+    wrench = np.concatenate([f_h + f_t, np.cross(heel, f_h) + np.cross(toe, f_t)])
+    assert np.any(cone @ wrench > 1e-6)
+
+
+def test_standing_robot_gets_gravity_compensating_torques(robot_model, tsc):
+    q = robot_model.nominal_configuration.copy()
+    v = np.zeros(robot_model.nv)
+    ref = standing_reference(robot_model, q, {"left": True, "right": True})
+    result = tsc.solve(q, v, ref)
+    assert result.ok, result.status
+    check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result)
+    assert np.abs(result.qdd).max() < 1e-2  # static: nothing to accelerate
+    total = sum(result.wrench[s][:3] for s in SIDES)
+    np.testing.assert_allclose(total, [0, 0, robot_model.total_mass * GRAVITY], atol=0.5)
+    # With qdd = 0 the torques are the gravity torques less the contact forces' share.
+    assert np.abs(result.tau).max() > 1.0  # the knees hold the weight
+
+
+def test_single_support_with_a_swing_target_and_a_moving_state(robot_model, tsc):
+    rng = np.random.default_rng(1)
+    q = robot_model.nominal_configuration.copy()
+    q[7:] += rng.normal(0, 0.02, robot_model.n_joints)
+    v = rng.normal(0, 0.1, robot_model.nv)
+    contact = {"left": True, "right": False}
+    right = robot_model.foot_placement(q, "right")
+    swing = {"right": FootTarget(position=right.translation + [0.05, 0, 0.05], rotation=np.eye(3))}
+    ref = standing_reference(robot_model, q, contact, swing)
+    ref.com_position = robot_model.foot_placement(q, "left").translation + [0, 0, 0.58]
+    for _ in range(3):  # warm started re-solves keep the same answer
+        result = tsc.solve(q, v, ref)
+        assert result.ok, result.status
+    check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result)
+
+
+def test_torques_stay_within_limits_when_the_tasks_ask_too_much(robot_model, tsc):
+    q = robot_model.nominal_configuration.copy()
+    v = np.zeros(robot_model.nv)
+    ref = standing_reference(robot_model, q, {"left": True, "right": True})
+    ref.com_acceleration = np.array([0.0, 0.0, 60.0])  # would need ~6 g of push-off
+    result = tsc.solve(q, v, ref)
+    assert result.ok, result.status
+    assert np.all(np.abs(result.tau) <= tsc.tau_max + 1e-9)
+    assert np.max(np.abs(result.tau) / tsc.tau_max) > 0.99  # some joint works at its limit
+    check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result)
+
+
+def test_a_foot_in_the_air_without_target_is_refused(robot_model, tsc):
+    q = robot_model.nominal_configuration.copy()
+    ref = standing_reference(robot_model, q, {"left": True, "right": False})
+    with pytest.raises(ValueError, match="right"):
+        tsc.solve(q, np.zeros(robot_model.nv), ref)
