@@ -67,3 +67,69 @@ class VelocityCommand:
     forward: float = 0.0  # m/s
     lateral: float = 0.0  # m/s, positive left
     yaw_rate: float = 0.0  # rad/s, positive counter-clockwise
+
+
+@dataclass
+class GroundTruth:
+    """The emulator's true state, for tools and visualisation only: never on the control
+    channel. World frame; the base is the torso link frame (as `stepmpc.model`)."""
+
+    seq: int = 0  # hardware tick of the sensor packet it belongs to
+    hw_time: float = 0.0  # s
+    base_position: np.ndarray = _zeros(3)  # m, world
+    base_quat_xyzw: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))  # base -> world
+    base_linear_velocity: np.ndarray = _zeros(3)  # of the base frame origin, world, m/s
+    base_angular_velocity: np.ndarray = _zeros(3)  # world, rad/s
+    base_linear_acceleration: np.ndarray = _zeros(3)  # of the base frame origin, world, m/s^2
+    com_position: np.ndarray = _zeros(3)  # whole-body CoM, world, m
+    com_velocity: np.ndarray = _zeros(3)  # world, m/s
+    joint_position: np.ndarray = _zeros()  # rad, noise-free
+    joint_velocity: np.ndarray = _zeros()  # rad/s, noise-free
+    contact: np.ndarray = _zeros(2)  # 1.0 where the left / right foot touches the ground
+    foot_wrench: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))  # left/right: force (N), torque
+    # (N m) about the foot's sole point {F}, both in the world frame, exerted by the ground on the foot
+    push_force: np.ndarray = _zeros(3)  # external push being applied, world, N
+    push_point: np.ndarray = _zeros(3)  # its application point, world, m
+    imu_gyro_bias: np.ndarray = _zeros(3)  # current gyro bias, IMU frame, rad/s
+    imu_accel_bias: np.ndarray = _zeros(3)  # current accelerometer bias, IMU frame, m/s^2
+
+
+@dataclass
+class OracleState:
+    """Opt-in (`stepmpc sim --oracle`): the base state with Gaussian noise, as the paper's own
+    simulation gave its controller. World frame."""
+
+    seq: int = 0
+    hw_time: float = 0.0  # s
+    base_position: np.ndarray = _zeros(3)  # m
+    base_quat_xyzw: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))  # base -> world
+    base_linear_velocity: np.ndarray = _zeros(3)  # m/s, world
+    base_angular_velocity: np.ndarray = _zeros(3)  # rad/s, world
+
+
+class ArmAction(IntEnum):
+    DISARM = 0
+    ARM = 1  # enable the drivers (also the explicit re-arm after a watchdog trip)
+
+
+@dataclass
+class ArmRequest:
+    """The runtime asks the drivers to arm (or re-arm after a watchdog trip) or disarm."""
+
+    seq: int = 0
+    action: int = ArmAction.ARM
+
+
+@dataclass
+class EmulatorStatus:
+    """The hardware's health, published every tick on the status key."""
+
+    seq: int = 0  # hardware tick
+    hw_time: float = 0.0  # s
+    drive_mode: int = DriveMode.DISARMED
+    watchdog_trips: int = 0  # times the watchdog switched the drives to damping
+    deadline_misses: int = 0  # ticks without a fresh command (realtime); previous command held
+    rejected_messages: int = 0  # malformed packets refused (wrong version, size, robot id, NaN/inf)
+    last_command_seq: int = -1
+    fallen: bool = False
+    fall_time: float = -1.0  # s, -1 while standing

@@ -1,0 +1,339 @@
+"""The robot's hardware, emulated in PyBullet: one object, driven one hardware tick at a time.
+
+`Emulator.tick(command)` is what the drivers and sensors of the real robot do in one tick: take
+the newest joint command (applied `latency_ticks` after it arrived, saturated at the actuator
+limits, or damping when the watchdog has tripped), run the physics for one tick, and report
+encoders and IMU with their noise. Ground truth is available separately (`ground_truth()`), never
+in the sensor packet. It runs in-process (tests, the runtime's closed-loop tests) or behind the
+Zenoh node (`stepmpc.sim.node`).
+
+Timing. Sensor packet n is the state at hw_time n / tick_rate. A command with seq n that
+arrives before tick n is simulated (in lockstep: the answer to packet n) is applied during tick
+n + latency_ticks, i.e. from packet n + latency_ticks to packet n + latency_ticks + 1. Packet k
+reports in `last_command_seq` and `joint_torque` the command and torque applied in the tick that
+ended at k. Units SI; world frame x forward, y left, z up; joint vectors in
+`RobotConfig.actuated_joint_names` order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+
+from stepmpc.config import Config
+from stepmpc.config.scenario import Scenario, load_scenario
+from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState, SensorPacket,
+                              VelocityCommand)
+from stepmpc.model import GRAVITY, SIDES, RobotModel
+
+from .body import PybulletBody
+from .rotor import apply_rotor_inertia
+from .terrain import load_terrain
+
+
+@dataclass(frozen=True)
+class FallInfo:
+    time: float  # s
+    reason: str  # which threshold was crossed, with the value
+
+
+def _quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product of quaternions xyzw."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
+    """Quaternion xyzw of a rotation vector, rad."""
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    axis = rotvec / angle
+    return np.concatenate([axis * math.sin(angle / 2), [math.cos(angle / 2)]])
+
+
+class Emulator:
+    """The hardware emulator. `config` is `stepmpc.config.load_config()` (robot and hardware
+    sections); `scenario` a `Scenario` or its name; `seed` fixes every noise source."""
+
+    def __init__(self, config: Config, scenario: Scenario | str, seed: int = 0, gui: bool = False):
+        self.robot = config.robot
+        self.hw = config.hardware
+        self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self.seed = seed
+        self.model = RobotModel(self.robot)
+        self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        self.dt_physics = 1.0 / self.hw.physics_rate
+        self.substeps = self.hw.physics_steps_per_tick
+        limits = self.model.joint_limits()
+        self.effort_limit = np.array([j["effort"] for j in limits])
+        self.velocity_limit = np.array([j["velocity"] for j in limits])
+        self._build_world()
+        self.reset()
+
+    # ----------------------------------------------------------------- world
+    def _build_world(self) -> None:
+        c = self.client
+        pybullet.resetSimulation(physicsClientId=c)
+        pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
+        pybullet.setPhysicsEngineParameter(fixedTimeStep=self.dt_physics, numSubSteps=0,
+                                           deterministicOverlappingPairs=1, physicsClientId=c)
+        contact = self.hw.contact
+        self.ground = load_terrain(self.scenario.terrain, c, contact.lateral_friction, contact.spinning_friction)
+        self.body = PybulletBody(self.robot, c)
+        for index in self.body.link_index.values():
+            # No link damping (light links go unstable with it); contact as the ground's.
+            pybullet.changeDynamics(self.body.id, index, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                                    lateralFriction=contact.lateral_friction,
+                                    spinningFriction=contact.spinning_friction, rollingFriction=0.0,
+                                    restitution=0.0, physicsClientId=c)
+        self.rotor_dropped = apply_rotor_inertia(self.body, self.hw.rotor_inertia)
+        self.foot_index = {side: self.body.link_index[f"{side}_foot"] for side in SIDES}
+        self.link_masses = np.array([self.body.link_mass(n) for n in self.body.link_index])
+        self.link_indices = [i for i in self.body.link_index.values() if i >= 0]
+
+    def _initial_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Base position and quaternion of the nominal stance on the scenario's terrain."""
+        init = self.scenario.initial
+        q = self.model.nominal_configuration.copy()
+        yaw = init.yaw
+        q[3:7] = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+        q[0:2] = init.base_xy
+        q[2] = 0.0
+        points = self.model.contact_points_in_world(q)
+        gap = min(p[2] - float(self.scenario.terrain.height(p[0], p[1])) for p in points.values())
+        q[2] = -gap + init.height_offset
+        return q[:3], q[3:7]
+
+    def reset(self) -> SensorPacket:
+        """Back to the scenario's initial state, drives DISARMED (call `arm()`), noise re-seeded.
+        Returns sensor packet 0."""
+        self.rng = np.random.default_rng(self.seed)
+        position, quat = self._initial_pose()
+        self.body.set_state(position, quat, self.robot.nominal_joint_vector())
+        pybullet.resetBaseVelocity(self.body.id, list(self.scenario.initial.base_velocity), [0, 0, 0],
+                                   physicsClientId=self.client)
+        pybullet.setJointMotorControlArray(self.body.id, self.body.joint_ids, pybullet.VELOCITY_CONTROL,
+                                           forces=[0.0] * len(self.body.joint_ids), physicsClientId=self.client)
+        self.seq = 0
+        self.drive_mode = DriveMode.DISARMED
+        self.pending: list[tuple[int, JointCommand]] = []  # (tick it takes effect, command)
+        self.active: JointCommand | None = None
+        self.last_valid_tick = 0  # tick of the last valid command (or of arming)
+        self.last_received_seq = -1
+        self.watchdog_trips = 0
+        self.deadline_misses = 0
+        self.applied_torque = np.zeros(len(self.body.joint_ids))
+        self.push_force = np.zeros(3)
+        self.push_point = np.zeros(3)
+        self.gyro_bias = np.zeros(3)
+        self.accel_bias = np.zeros(3)
+        self.fall: FallInfo | None = None
+        self._base_velocity_prev = self._base_origin_velocity()[0]
+        self.base_acceleration = np.zeros(3)
+        return self.sensor_packet()
+
+    def close(self) -> None:
+        if self.client is not None and pybullet.isConnected(self.client):
+            pybullet.disconnect(self.client)
+        self.client = None
+
+    # ----------------------------------------------------------------- drivers
+    @property
+    def time(self) -> float:
+        """Hardware time, s."""
+        return self.seq * self.hw.tick_period
+
+    @property
+    def fallen(self) -> bool:
+        return self.fall is not None
+
+    def arm(self) -> None:
+        """Enable the drives (the explicit re-arm after a watchdog trip); the watchdog restarts."""
+        self.drive_mode = DriveMode.ARMED
+        self.last_valid_tick = self.seq
+        self.active = None
+        self.pending.clear()
+
+    def disarm(self) -> None:
+        """No torque until the next `arm()`."""
+        self.drive_mode = DriveMode.DISARMED
+        self.active = None
+        self.pending.clear()
+
+    def receive(self, command: JointCommand) -> bool:
+        """A command arrives before the next tick is simulated. Stale ones (seq not newer than the
+        last) are refused. Returns whether it was accepted."""
+        if command.seq <= self.last_received_seq:
+            return False
+        self.last_received_seq = command.seq
+        self.last_valid_tick = self.seq
+        self.pending.append((self.seq + self.hw.latency_ticks, command))
+        return True
+
+    def _update_drive(self) -> None:
+        """Make the newest command due at this tick active; trip the watchdog on silence."""
+        while self.pending and self.pending[0][0] <= self.seq:
+            self.active = self.pending.pop(0)[1]
+        if self.drive_mode == DriveMode.ARMED:
+            silence = (self.seq - self.last_valid_tick) * self.hw.tick_period
+            if silence > self.hw.watchdog_timeout:
+                self.drive_mode = DriveMode.DAMPING
+                self.watchdog_trips += 1
+                self.active = None
+                self.pending.clear()
+
+    def _joint_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """What the drivers apply now (their PD runs at the physics rate), N m, saturated."""
+        if self.drive_mode == DriveMode.DAMPING:
+            tau = -self.hw.damping_gain * qd
+        elif self.drive_mode == DriveMode.DISARMED or self.active is None:
+            return np.zeros_like(q)
+        else:
+            c = self.active
+            tau = c.tau_ff + c.kp * (c.q_des - q) + c.kd * (c.qd_des - qd)
+        tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        # At the velocity limit the motor can only brake (back-EMF).
+        over = np.abs(qd) >= self.velocity_limit
+        tau = np.where(over & (np.sign(tau) == np.sign(qd)), 0.0, tau)
+        return tau
+
+    # ----------------------------------------------------------------- physics
+    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        states = pybullet.getJointStates(self.body.id, self.body.joint_ids, physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def _base_origin_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear velocity of the base link frame origin and angular velocity, world."""
+        v_com, w = pybullet.getBaseVelocity(self.body.id, physicsClientId=self.client)
+        v_com, w = np.array(v_com), np.array(w)
+        pos, rot = self.body.base_pose()
+        com = np.array(pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=self.client)[0])
+        return v_com + np.cross(w, pos - com), w
+
+    def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
+        """The push acting at time t (s): force (N, world), link index, point (m, world)."""
+        for push in self.scenario.pushes:
+            if push.start <= t + 1e-9 < push.start + push.duration - 1e-9:
+                pos, rot = self.body.link_frame(push.link)
+                return np.array(push.force, float), self.body.link_index[push.link], pos + rot @ np.array(push.point)
+        return np.zeros(3), -1, np.zeros(3)
+
+    def tick(self, command: JointCommand | None = None) -> SensorPacket:
+        """One hardware tick: receive `command` (None: nothing arrived), apply the due command,
+        step the physics 1 / tick_rate s, return the next sensor packet."""
+        if command is not None:
+            self.receive(command)
+        self._update_drive()
+        applied_seq = self.active.seq if (self.active is not None and self.drive_mode == DriveMode.ARMED) else -1
+        for step in range(self.substeps):
+            q, qd = self._joint_state()
+            tau = self._joint_torque(q, qd)
+            pybullet.setJointMotorControlArray(self.body.id, self.body.joint_ids, pybullet.TORQUE_CONTROL,
+                                               forces=tau.tolist(), physicsClientId=self.client)
+            # External forces last one step: re-applied every physics step.
+            t = self.time + step * self.dt_physics
+            self.push_force, link, self.push_point = self._push_now(t)
+            if self.push_force.any():
+                pybullet.applyExternalForce(self.body.id, link, self.push_force.tolist(), self.push_point.tolist(),
+                                            pybullet.WORLD_FRAME, physicsClientId=self.client)
+            v_before = self._base_origin_velocity()[0]
+            pybullet.stepSimulation(physicsClientId=self.client)
+        self.base_acceleration = (self._base_origin_velocity()[0] - v_before) / self.dt_physics
+        self.applied_torque = tau
+        self.applied_seq = applied_seq
+        self.seq += 1
+        self._drift_biases()
+        self._check_fall()
+        return self.sensor_packet()
+
+    def _check_fall(self) -> None:
+        if self.fall is not None:
+            return
+        pos, rot = self.body.base_pose()
+        height = pos[2] - float(self.scenario.terrain.height(pos[0], pos[1]))
+        tilt = math.acos(max(-1.0, min(1.0, rot[2, 2])))
+        limits = self.scenario.fall
+        if height < limits.min_torso_height:
+            self.fall = FallInfo(self.time, f"torso height {height:.3f} m < {limits.min_torso_height} m")
+        elif tilt > limits.max_tilt:
+            self.fall = FallInfo(self.time, f"torso tilt {tilt:.3f} rad > {limits.max_tilt} rad")
+
+    # ----------------------------------------------------------------- sensors
+    def _drift_biases(self) -> None:
+        root_dt = math.sqrt(self.hw.tick_period)
+        self.gyro_bias += self.rng.normal(0.0, self.hw.imu.gyro_bias_walk * root_dt, 3)
+        self.accel_bias += self.rng.normal(0.0, self.hw.imu.accel_bias_walk * root_dt, 3)
+
+    def sensor_packet(self) -> SensorPacket:
+        """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
+        enc, imu, rng = self.hw.encoder, self.hw.imu, self.rng
+        q, qd = self._joint_state()
+        q_meas = q + rng.normal(0.0, enc.position_std, q.shape) if enc.position_std else q.copy()
+        if enc.position_resolution > 0.0:
+            q_meas = np.round(q_meas / enc.position_resolution) * enc.position_resolution
+        qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)
+        _, rot = self.body.base_pose()
+        quat = np.array(self.body._quat_from_matrix(rot))
+        _, w_world = self._base_origin_velocity()
+        gyro = rot.T @ w_world + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
+        specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
+        accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
+        imu_quat = _quat_multiply(quat, _small_rotation(rng.normal(0.0, imu.orientation_std, 3)))
+        return SensorPacket(seq=self.seq, hw_time=self.time, drive_mode=int(self.drive_mode),
+                            last_command_seq=getattr(self, "applied_seq", -1), joint_position=q_meas,
+                            joint_velocity=qd_meas, joint_torque=self.applied_torque.copy(),
+                            imu_quat_xyzw=imu_quat, imu_angular_velocity=gyro, imu_linear_acceleration=accel)
+
+    def oracle_state(self) -> OracleState:
+        """The base state with the configured Gaussian noise (oracle mode only)."""
+        o, rng, gt = self.hw.oracle, self.rng, self.ground_truth()
+        quat = _quat_multiply(gt.base_quat_xyzw, _small_rotation(rng.normal(0.0, o.orientation_std, 3)))
+        return OracleState(seq=gt.seq, hw_time=gt.hw_time,
+                           base_position=gt.base_position + rng.normal(0.0, o.position_std, 3),
+                           base_quat_xyzw=quat,
+                           base_linear_velocity=gt.base_linear_velocity + rng.normal(0.0, o.velocity_std, 3),
+                           base_angular_velocity=gt.base_angular_velocity + rng.normal(0.0, o.angular_velocity_std, 3))
+
+    def velocity_command(self) -> VelocityCommand:
+        """The scenario's velocity command for the controller at the current time."""
+        step = self.scenario.velocity_at(self.time)
+        return VelocityCommand(seq=self.seq, forward=step.forward, lateral=step.lateral, yaw_rate=step.yaw_rate)
+
+    # ----------------------------------------------------------------- ground truth
+    def ground_truth(self) -> GroundTruth:
+        """The true state now (tools only)."""
+        c = self.client
+        pos, rot = self.body.base_pose()
+        v, w = self._base_origin_velocity()
+        q, qd = self._joint_state()
+        states = pybullet.getLinkStates(self.body.id, self.link_indices, computeLinkVelocity=1,
+                                        physicsClientId=c)
+        base_com, _ = pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=c)
+        base_vel, _ = pybullet.getBaseVelocity(self.body.id, physicsClientId=c)
+        coms = np.array([base_com] + [s[0] for s in states])
+        vels = np.array([base_vel] + [s[6] for s in states])
+        m = self.link_masses
+        contact = np.zeros(2)
+        wrench = np.zeros((2, 6))
+        for i, side in enumerate(SIDES):
+            sole = self.body.link_frame(f"{side}_foot")
+            sole_point = sole[0] + sole[1] @ self.robot.foot.sole_point()
+            for cp in pybullet.getContactPoints(self.body.id, self.ground, self.foot_index[side], -1,
+                                                physicsClientId=c):
+                # Contact normal points from the ground (B) to the foot (A); forces act on the foot.
+                f = (cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13]))
+                contact[i] = 1.0
+                wrench[i, :3] += f
+                wrench[i, 3:] += np.cross(np.array(cp[5]) - sole_point, f)
+        return GroundTruth(
+            seq=self.seq, hw_time=self.time, base_position=pos, base_quat_xyzw=np.array(self.body._quat_from_matrix(rot)),
+            base_linear_velocity=v, base_angular_velocity=w, base_linear_acceleration=self.base_acceleration.copy(),
+            com_position=m @ coms / m.sum(), com_velocity=m @ vels / m.sum(), joint_position=q, joint_velocity=qd,
+            contact=contact, foot_wrench=wrench, push_force=self.push_force.copy(), push_point=self.push_point.copy(),
+            imu_gyro_bias=self.gyro_bias.copy(), imu_accel_bias=self.accel_bias.copy())
