@@ -1,5 +1,7 @@
 """Task-space controller QP without physics: eq. (14), contact and cone constraints, limits."""
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -106,11 +108,14 @@ def test_single_support_with_a_swing_target_and_a_moving_state(robot_model, tsc)
     check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result)
 
 
-def test_torques_stay_within_limits_when_the_tasks_ask_too_much(robot_model, tsc):
+def test_torques_stay_within_limits_when_the_tasks_ask_too_much(robot_model, config):
+    # A cone without its normal-force cap, so that the joint torque limits are what binds.
+    contact = dataclasses.replace(config.tsc.contact, fz_max=1e4)
+    tsc = TaskSpaceController(robot_model, dataclasses.replace(config.tsc, contact=contact))
     q = robot_model.nominal_configuration.copy()
     v = np.zeros(robot_model.nv)
     ref = standing_reference(robot_model, q, {"left": True, "right": True})
-    ref.com_acceleration = np.array([0.0, 0.0, 60.0])  # would need ~6 g of push-off
+    ref.com_acceleration = np.array([0.0, 0.0, 500.0])  # ~50 g of push-off: beyond the knees
     result = tsc.solve(q, v, ref)
     assert result.ok, result.status
     assert np.all(np.abs(result.tau) <= tsc.tau_max + 1e-9)
