@@ -13,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from .loader import ConfigError, build_section, load_section as _load_file, read_toml, to_plain
+from .estimator import EstimatorConfig
+from .gait import GaitConfig
 from .hardware import HardwareConfig
 from .robot import RobotConfig
 from .tsc import TscConfig
@@ -24,6 +26,8 @@ SECTIONS: dict[str, tuple[str, type]] = {
     "robot": ("robot.toml", RobotConfig),
     "hardware": ("hardware.toml", HardwareConfig),
     "tsc": ("tsc.toml", TscConfig),
+    "estimator": ("estimator.toml", EstimatorConfig),
+    "gait": ("gait.toml", GaitConfig),
 }
 
 

@@ -1,0 +1,229 @@
+"""The controller: a pure function of packets, `step(sensor, command) -> JointCommand`.
+
+Each hardware tick it estimates the state from the sensor packet (`estimator`), advances the gait
+(`gait`, with the adaptive frequency of `agf`), plans the swing foot's step (`stepping`: capture
+point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
+references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O, no threads,
+no clock: time is the packets' hardware time. Units SI; world frame x forward, y left, z up;
+the terrain is the plane z = 0.
+
+Faults. A packet whose seq is not newer than the last one, or that carries non-finite values or
+wrong sizes, is not used: the previous command is returned and `counters.rejected_packets`
+counts it. A TSC QP that fails or does not converge is counted (`counters.qp_failures`) and the
+previous torques are sent again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from stepmpc.config import Config
+from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
+from stepmpc.model import GRAVITY, SIDES, RobotModel
+
+from .agf import AdaptiveGaitFrequency
+from .estimator import EstimatedState, StateEstimator
+from .gait import STAND, WALK, GaitPhase, GaitScheduler
+from .stepping import STRATEGIES, capture_point, capture_point_step, heading_matrix
+from .swing import swing_target, yaw_rotation
+from .tsc import TaskSpaceController, TscReference
+
+TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
+
+
+@dataclass
+class ControllerCounters:
+    """What the session summary reports: fault counts and compute samples (microseconds)."""
+
+    qp_failures: int = 0
+    rejected_packets: int = 0
+    touchdowns: int = 0
+    tsc_us: list[float] = field(default_factory=list)
+    lmpc_solve_us: list[float] = field(default_factory=list)
+
+
+def _yaw(rotation: np.ndarray) -> float:
+    return math.atan2(rotation[1, 0], rotation[0, 0])
+
+
+class Controller:
+    """The walking controller. `config` needs the robot, tsc, estimator and gait sections;
+    `strategy` is one of STRATEGIES."""
+
+    def __init__(self, config: Config, strategy: str = "cp-bounded"):
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
+        if strategy == "lmpc":
+            raise NotImplementedError("the lmpc strategy needs the LMPC binding (stepmpc.runtime.lmpc), "
+                                      "not wired yet: use cp-bounded or cp-unbounded")
+        self.strategy = strategy
+        self.model = RobotModel(config.robot)
+        self.gait_cfg = config.gait
+        self.tsc_cfg = config.tsc
+        self.estimator = StateEstimator(self.model, config.estimator)
+        self.gait = GaitScheduler(config.gait)
+        self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
+        self.tsc = TaskSpaceController(self.model, config.tsc)
+        self.counters = ControllerCounters()
+        nominal = self.model.nominal_configuration
+        self.nominal_joints = nominal[7:].copy()
+        self.com_height = float(self.model.com(nominal)[2])  # above the ground, nominal stance
+        soles = {side: self.model.foot_placement(nominal, side).translation for side in SIDES}
+        self.step_width = float(soles["left"][1] - soles["right"][1])
+        foot = config.robot.foot
+        self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
+        self._data = self.model.model.createData()
+        self._last_seq: int | None = None
+        self._last_time = 0.0
+        self._last_command: JointCommand | None = None
+        self._last_tau = np.zeros(self.model.n_joints)
+        self.yaw_ref: float | None = None
+        self.stand_com: np.ndarray | None = None
+        self.lift_off: np.ndarray | None = None
+        self.step_target: np.ndarray | None = None
+        self.state: EstimatedState | None = None
+
+    # ----------------------------------------------------------------- packets
+    def _acceptable(self, sensor: SensorPacket) -> bool:
+        if self._last_seq is not None and sensor.seq <= self._last_seq:
+            return False
+        arrays = (sensor.joint_position, sensor.joint_velocity, sensor.imu_quat_xyzw,
+                  sensor.imu_angular_velocity, sensor.imu_linear_acceleration)
+        sizes = (self.model.n_joints, self.model.n_joints, 4, 3, 3)
+        for value, size in zip(arrays, sizes):
+            value = np.asarray(value)
+            if value.shape != (size,) or not np.all(np.isfinite(value)):
+                return False
+        return bool(np.isfinite(sensor.hw_time)) and np.linalg.norm(sensor.imu_quat_xyzw) > 0.5
+
+    def step(self, sensor: SensorPacket, command: VelocityCommand) -> JointCommand:
+        """One control tick: the joint command answering `sensor` under velocity `command`."""
+        if not self._acceptable(sensor):
+            self.counters.rejected_packets += 1
+            return self._last_command if self._last_command is not None else self._hold(sensor.seq)
+        dt = 0.0 if self._last_seq is None else min(max(sensor.hw_time - self._last_time, 0.0), 0.05)
+        self._last_seq, self._last_time = sensor.seq, sensor.hw_time
+        phase = self.gait.phase()
+        state = self.estimator.update(sensor, phase.contact, dt)
+        self.state = state
+        if self.yaw_ref is None:
+            self.yaw_ref = _yaw(state.rotation)
+        self.yaw_ref += command.yaw_rate * dt
+        k = self._gait_frequency(dt, sensor, state)
+        phase = self._transitions(dt, k, state, command)
+        ref = self._reference(phase, state, command)
+        start = time.perf_counter_ns()
+        result = self.tsc.solve(state.q, state.v, ref)
+        self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
+        if result.ok:
+            self._last_tau = result.tau
+            qd_des = state.v[6:] + result.qdd[6:] * dt
+        else:
+            self.counters.qp_failures += 1
+            qd_des = state.v[6:]
+        n = self.model.n_joints
+        self._last_command = JointCommand(seq=sensor.seq, tau_ff=self._last_tau.copy(), q_des=np.zeros(n),
+                                          qd_des=qd_des, kp=np.zeros(n), kd=np.full(n, self.tsc_cfg.joint_kd))
+        return self._last_command
+
+    def _hold(self, seq: int) -> JointCommand:
+        n = self.model.n_joints
+        return JointCommand(seq=seq, tau_ff=np.zeros(n), q_des=np.zeros(n), qd_des=np.zeros(n), kp=np.zeros(n),
+                            kd=np.zeros(n))
+
+    # ----------------------------------------------------------------- gait
+    def _gait_frequency(self, dt: float, sensor: SensorPacket, state: EstimatedState) -> float:
+        """K of eq. (15) from the IMU's acceleration and the centroidal angular momentum."""
+        acc = state.rotation @ np.asarray(sensor.imu_linear_acceleration) - np.array([0.0, 0.0, GRAVITY])
+        momentum = pin.computeCentroidalMomentum(self.model.model, self._data, state.q, state.v).angular
+        return self.agf.update(dt, acc, momentum)
+
+    def _walk_requested(self, command: VelocityCommand) -> bool:
+        threshold = self.gait_cfg.walk_speed_threshold
+        return max(abs(command.forward), abs(command.lateral), abs(command.yaw_rate) * TURN_RADIUS) > threshold
+
+    def _capture_outside_feet(self, state: EstimatedState) -> str | None:
+        """The side to step with if the capture point has left the feet's support (heading
+        frame box over both line feet, widened by the margin), else None."""
+        foot = self.model.robot.foot
+        height = max(state.com[2] - 0.5 * (state.sole["left"][2] + state.sole["right"][2]), 0.2)
+        xi = capture_point(state.com, state.com_velocity, height)
+        rot = heading_matrix(self.yaw_ref)
+        soles = {side: rot.T @ state.sole[side][:2] for side in SIDES}
+        local = rot.T @ xi
+        margin = self.gait_cfg.capture_margin
+        x_lo = min(s[0] for s in soles.values()) - foot.heel_length - margin
+        x_hi = max(s[0] for s in soles.values()) + foot.toe_length + margin
+        y_lo, y_hi = soles["right"][1] - margin, soles["left"][1] + margin
+        if x_lo <= local[0] <= x_hi and y_lo <= local[1] <= y_hi:
+            return None
+        return "left" if local[1] >= 0.5 * (soles["left"][1] + soles["right"][1]) else "right"
+
+    def _transitions(self, dt: float, k: float, state: EstimatedState, command: VelocityCommand) -> GaitPhase:
+        gait = self.gait
+        if gait.mode == STAND:
+            side = self._capture_outside_feet(state)
+            if side is None and self._walk_requested(command):
+                side = "right" if command.lateral < 0 else "left"
+            if side is not None:
+                gait.start_walking(side, k)
+                self.lift_off = state.sole[side].copy()
+        else:
+            swing = gait.phase().swing
+            want_stop = (not self._walk_requested(command)
+                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed)
+            if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
+                self.counters.touchdowns += 1
+                if gait.mode == WALK:
+                    self.lift_off = state.sole[gait.phase().swing].copy()
+                else:
+                    self.stand_com = None
+        if gait.mode == STAND and self.stand_com is None:
+            self.stand_com = self._standing_com(state)
+        return gait.phase()
+
+    def _standing_com(self, state: EstimatedState) -> np.ndarray:
+        """CoM target over the middle of both feet's support, at the nominal height."""
+        mid = 0.5 * (state.sole["left"] + state.sole["right"])
+        xy = mid[:2] + heading_matrix(self.yaw_ref) @ np.array([self.support_centre, 0.0])
+        return np.array([xy[0], xy[1], self.com_height])
+
+    # ----------------------------------------------------------------- references
+    def _plan_step(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> np.ndarray:
+        stance = state.sole[phase.stance]
+        limit = self.gait_cfg.stride_limit if self.strategy == "cp-bounded" else None
+        xy = capture_point_step(state.com, state.com_velocity, stance, phase.swing, phase.remaining,
+                                phase.duration, np.array([command.forward, command.lateral]), self.yaw_ref,
+                                self.step_width, limit)
+        return np.array([xy[0], xy[1], 0.0])  # on the terrain plane z = 0
+
+    def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> TscReference:
+        mass = self.model.total_mass
+        torso = yaw_rotation(self.yaw_ref)
+        omega_ref = np.array([0.0, 0.0, command.yaw_rate])
+        if phase.mode == STAND:
+            weight = np.array([0.0, 0.0, mass * GRAVITY / 2, 0.0, 0.0, 0.0])
+            return TscReference(contact=phase.contact, com_position=self.stand_com, com_velocity=np.zeros(3),
+                                com_acceleration=np.zeros(3), torso_rotation=torso, torso_angular_velocity=omega_ref,
+                                joint_positions=self.nominal_joints, wrench={s: weight for s in SIDES})
+        stance = state.sole[phase.stance]
+        # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
+        # point foot allows; stepping, not the stance leg, regulates the horizontal motion.
+        height = self.com_height
+        acc = np.zeros(3)
+        acc[:2] = GRAVITY / height * (state.com[:2] - stance[:2])
+        com_pos = np.array([state.com[0], state.com[1], stance[2] + height])
+        com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
+        self.step_target = self._plan_step(phase, state, command)
+        landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
+        target = swing_target(self.lift_off, self.step_target, landing_yaw, phase.elapsed, phase.duration,
+                              self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
+        wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
+        return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
+                            torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
+                            wrench={phase.stance: wrench}, swing={phase.swing: target})

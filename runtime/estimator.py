@@ -1,0 +1,173 @@
+"""State estimation from the control channel only: encoders and the torso IMU.
+
+- Torso orientation and angular velocity: the IMU (its frame is the torso frame).
+- Joint velocities: the encoders' velocities through a first-order low-pass filter.
+- Base position and velocity: a linear Kalman filter in the world frame, as MIT Cheetah's
+  position-velocity estimator: state [p_base, v_base, p_left_sole, p_right_sole] (12), the IMU
+  acceleration (rotated into the world, gravity removed) as input, and per stance foot the leg
+  kinematics as measurement: p_sole - p_base = R r(q) and 0 = v_base + omega x R r + R J(q) qd
+  (the sole point does not move while in stance), plus the sole's height on the terrain plane
+  z = 0. A swing foot's position gets a large process noise, so it follows the kinematics freely
+  and is caught again at touchdown.
+
+Units SI; world frame x forward, y left, z up. The estimate is given in Pinocchio's convention
+(q, v; see `stepmpc.model`) and as whole-body CoM position and velocity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from stepmpc.config.estimator import EstimatorConfig
+from stepmpc.messages import SensorPacket
+from stepmpc.model import GRAVITY, SIDES, RobotModel
+
+_WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+N_STATE = 12
+
+
+@dataclass
+class EstimatedState:
+    """The robot's state as the controller believes it. World frame, SI.
+
+    q (25) and v (24) in Pinocchio's convention; `rotation` base -> world; `angular_velocity`
+    of the torso in the world; `com`, `com_velocity` of the whole body; `sole` the sole point
+    {F} position of each foot from the kinematics of the estimated base."""
+
+    q: np.ndarray
+    v: np.ndarray
+    rotation: np.ndarray
+    angular_velocity: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+    sole: dict[str, np.ndarray]
+    sole_rotation: dict[str, np.ndarray]
+
+
+def quat_to_rotation(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion xyzw (normalised here)."""
+    x, y, z, w = np.asarray(quat_xyzw, float) / np.linalg.norm(quat_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+class StateEstimator:
+    """Fuses one sensor packet per call into an `EstimatedState` (see module docstring)."""
+
+    def __init__(self, model: RobotModel, cfg: EstimatorConfig):
+        self.model = model
+        self.cfg = cfg
+        self._data = model.model.createData()
+        self.x = np.zeros(N_STATE)
+        self.P = np.eye(N_STATE)
+        self.joint_velocity = np.zeros(model.n_joints)
+        self.initialised = False
+
+    def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
+        """Sole points relative to the base, in base axes: position (m), velocity (m/s) due to the
+        joints, and orientation (rotation sole -> base)."""
+        q = self.model.configuration(joints)
+        v = np.concatenate([np.zeros(6), joint_velocity])
+        model, data = self.model.model, self._data
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        out = {}
+        for side in SIDES:
+            fid = self.model.feet[side].sole
+            vel = pin.getFrameVelocity(model, data, fid, _WORLD).linear
+            out[side] = (data.oMf[fid].translation.copy(), vel.copy(), data.oMf[fid].rotation.copy())
+        return out
+
+    def reset(self, packet: SensorPacket) -> None:
+        """Start from a standing robot: both soles on the plane z = 0, base above them, at rest."""
+        rot = quat_to_rotation(packet.imu_quat_xyzw)
+        legs = self._leg_kinematics(packet.joint_position, np.zeros(self.model.n_joints))
+        rel = {side: rot @ legs[side][0] for side in SIDES}
+        base = -np.mean([rel[side] for side in SIDES], axis=0)
+        base[2] = -min(rel[side][2] for side in SIDES)
+        self.x[:] = 0.0
+        self.x[0:3] = base
+        for i, side in enumerate(SIDES):
+            self.x[6 + 3 * i:9 + 3 * i] = base + rel[side]
+        self.P = np.diag([1e-4] * 3 + [1e-4] * 3 + [1e-4] * 6)
+        self.joint_velocity = np.array(packet.joint_velocity, float)
+        self.initialised = True
+
+    def update(self, packet: SensorPacket, contact: dict[str, bool], dt: float) -> EstimatedState:
+        """Advance the filter by dt (s) with one packet; `contact` says which feet are in stance."""
+        if not self.initialised:
+            self.reset(packet)
+        cfg = self.cfg
+        rot = quat_to_rotation(packet.imu_quat_xyzw)
+        omega_body = np.asarray(packet.imu_angular_velocity, float)
+        omega = rot @ omega_body
+        alpha = min(1.0, dt * 2.0 * np.pi * cfg.joint_velocity_cutoff)
+        self.joint_velocity += alpha * (np.asarray(packet.joint_velocity) - self.joint_velocity)
+        joints = np.asarray(packet.joint_position, float)
+
+        # Predict: constant-acceleration model with the IMU's specific force as input.
+        acc = rot @ np.asarray(packet.imu_linear_acceleration, float) - np.array([0.0, 0.0, GRAVITY])
+        a_mat = np.eye(N_STATE)
+        a_mat[0:3, 3:6] = dt * np.eye(3)
+        b = np.zeros(N_STATE)
+        b[0:3] = 0.5 * dt * dt * acc
+        b[3:6] = dt * acc
+        self.x = a_mat @ self.x + b
+        q_proc = np.zeros(N_STATE)
+        q_proc[0:3] = cfg.position_process_std ** 2 * dt
+        q_proc[3:6] = cfg.acceleration_std ** 2 * dt
+        for i, side in enumerate(SIDES):
+            std = cfg.stance_foot_std if contact[side] else cfg.swing_foot_std
+            q_proc[6 + 3 * i:9 + 3 * i] = std ** 2 * dt
+        self.P = a_mat @ self.P @ a_mat.T + np.diag(q_proc)
+
+        # Measure: leg kinematics of every foot (swing feet only loosely), stance soles on z = 0.
+        legs = self._leg_kinematics(joints, self.joint_velocity)
+        rows, values, noise = [], [], []
+        for i, side in enumerate(SIDES):
+            rel, rel_vel, _ = legs[side]
+            rel_w = rot @ rel
+            foot = slice(6 + 3 * i, 9 + 3 * i)
+            h = np.zeros((3, N_STATE))
+            h[:, foot] = np.eye(3)
+            h[:, 0:3] = -np.eye(3)
+            rows.append(h)
+            values.append(rel_w)
+            noise += [cfg.kinematics_std ** 2] * 3
+            if contact[side]:
+                h = np.zeros((3, N_STATE))
+                h[:, 3:6] = -np.eye(3)
+                rows.append(h)
+                values.append(np.cross(omega, rel_w) + rot @ rel_vel)
+                noise += [cfg.velocity_std ** 2] * 3
+                h = np.zeros((1, N_STATE))
+                h[0, foot.start + 2] = 1.0
+                rows.append(h)
+                values.append(np.zeros(1))
+                noise.append(cfg.foot_height_std ** 2)
+        h = np.vstack(rows)
+        z = np.concatenate(values)
+        s = h @ self.P @ h.T + np.diag(noise)
+        gain = np.linalg.solve(s, h @ self.P).T
+        self.x = self.x + gain @ (z - h @ self.x)
+        self.P = (np.eye(N_STATE) - gain @ h) @ self.P
+        self.P = 0.5 * (self.P + self.P.T)
+        return self._state(rot, omega_body, omega, joints)
+
+    def _state(self, rot: np.ndarray, omega_body: np.ndarray, omega: np.ndarray, joints: np.ndarray) -> EstimatedState:
+        quat = pin.Quaternion(rot).coeffs()  # xyzw
+        q = self.model.configuration(joints, self.x[0:3], quat)
+        v = np.concatenate([rot.T @ self.x[3:6], omega_body, self.joint_velocity])
+        model, data = self.model.model, self._data
+        com = pin.centerOfMass(model, data, q, v).copy()
+        pin.updateFramePlacements(model, data)
+        sole = {side: data.oMf[self.model.feet[side].sole].translation.copy() for side in SIDES}
+        sole_rotation = {side: data.oMf[self.model.feet[side].sole].rotation.copy() for side in SIDES}
+        return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com,
+                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation)

@@ -1,0 +1,107 @@
+"""Gait schedule: standing (double support), and walking as single support alternating between
+the feet with no double support and no aerial phase (Ding et al. 2022, sec. II-A).
+
+Walking is a sequence of steps of duration stance_duration / K (K from the adaptive gait
+frequency, eq. (15)); in each step one foot stands and the other swings. A swing ends at the
+scheduled time, earlier if the foot touches down late in the swing (early touchdown), or up to
+`late_touchdown_time` later while the foot is still in the air (late touchdown: the swing target
+keeps descending). Standing starts walking when the velocity command asks for motion or the
+capture point leaves the feet; walking comes to stand at a touchdown when the command is zero
+and the CoM has slowed down. `eta` gives the LMPC its step schedule. Times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stepmpc.config.gait import GaitConfig
+from stepmpc.model import SIDES
+
+STAND, WALK = "stand", "walk"
+
+
+def other(side: str) -> str:
+    return SIDES[1 - SIDES.index(side)]
+
+
+@dataclass
+class GaitPhase:
+    """Where the gait is now: mode, the stance and swing feet (walking), time into the step (s),
+    the step's scheduled duration (s) and the feet in contact."""
+
+    mode: str
+    stance: str | None
+    swing: str | None
+    elapsed: float
+    duration: float
+    contact: dict[str, bool]
+
+    @property
+    def remaining(self) -> float:
+        """Time to the scheduled touchdown, s (0 when standing or late)."""
+        return max(0.0, self.duration - self.elapsed) if self.mode == WALK else 0.0
+
+
+class GaitScheduler:
+    def __init__(self, cfg: GaitConfig):
+        self.cfg = cfg
+        self.mode = STAND
+        self.stance: str | None = None
+        self.elapsed = 0.0
+        self.duration = cfg.stance_duration
+        self.steps = 0
+
+    def phase(self) -> GaitPhase:
+        if self.mode == STAND:
+            return GaitPhase(STAND, None, None, 0.0, self.duration, {s: True for s in SIDES})
+        swing = other(self.stance)
+        return GaitPhase(WALK, self.stance, swing, self.elapsed, self.duration,
+                         {self.stance: True, swing: False})
+
+    def start_walking(self, first_swing: str, k: float) -> None:
+        """Lift `first_swing` now; the other foot stands."""
+        self.mode = WALK
+        self.stance = other(first_swing)
+        self.elapsed = 0.0
+        self.duration = self.cfg.stance_duration / k
+        self.steps = 0
+
+    def advance(self, dt: float, k: float, swing_height: float, want_stop: bool) -> bool:
+        """Advance dt (s) while walking, K the gait frequency factor, `swing_height` the swing
+        sole's height above the terrain (m). Returns True at a touchdown (the feet swap, or
+        the robot comes to stand when `want_stop`)."""
+        if self.mode != WALK:
+            return False
+        self.elapsed += dt
+        cfg = self.cfg
+        # Early touchdown: contact late in the swing ends it; late: past the schedule the swing
+        # goes on (descending) until contact, or until late_touchdown_time has passed.
+        landed = self.elapsed >= cfg.early_touchdown_phase * self.duration and swing_height < cfg.touchdown_height
+        overdue = self.elapsed >= self.duration + cfg.late_touchdown_time
+        if not (landed or overdue):
+            return False
+        self.steps += 1
+        if want_stop:
+            self.mode = STAND
+            self.stance = None
+        else:
+            self.stance = other(self.stance)
+        self.elapsed = 0.0
+        self.duration = cfg.stance_duration / k
+        return True
+
+    def eta(self, n: int, ts: float) -> np.ndarray:
+        """The LMPC's step schedule (Ding et al. 2022, eq. (8)): eta_k = 1 if a touchdown falls in
+        stage k of a horizon of n stages of ts s (steps repeat every `duration`), else 0."""
+        eta = np.zeros(n, dtype=int)
+        if self.mode != WALK:
+            return eta
+        t_next = self.duration - self.elapsed
+        while t_next < n * ts:
+            k = max(0, int(math.floor(t_next / ts)))
+            eta[min(k, n - 1)] = 1
+            t_next += self.duration
+        return eta
