@@ -84,6 +84,7 @@ class Controller:
         self._last_tau = np.zeros(self.model.n_joints)
         self.yaw_ref: float | None = None
         self.stand_com: np.ndarray | None = None
+        self.shift_side: str | None = None  # the foot to lift once the stand-to-walk weight shift is done
         self.lift_off: np.ndarray | None = None
         self.step_target: np.ndarray | None = None
         self.state: EstimatedState | None = None
@@ -168,11 +169,13 @@ class Controller:
         gait = self.gait
         if gait.mode == STAND:
             side = self._capture_outside_feet(state)
-            if side is None and self._walk_requested(command):
-                side = "right" if command.lateral < 0 else "left"
-            if side is not None:
-                gait.start_walking(side, k)
-                self.lift_off = state.sole[side].copy()
+            if side is not None:  # pushed: step at once, a short reactive step
+                self._start_walking(side, k, reactive=True, state=state)
+            elif self._walk_requested(command):
+                self._shift_then_walk(command, k, state)
+            elif self.shift_side is not None:  # the request went away during the weight shift
+                self.shift_side = None
+                self.stand_com = None
         else:
             swing = gait.phase().swing
             want_stop = (not self._walk_requested(command)
@@ -186,6 +189,33 @@ class Controller:
         if gait.mode == STAND and self.stand_com is None:
             self.stand_com = self._standing_com(state)
         return gait.phase()
+
+    def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
+        self.gait.start_walking(side, k, reactive)
+        self.lift_off = state.sole[side].copy()
+        self.shift_side = None
+
+    def _periodic_offset(self, k: float) -> float:
+        """How far inside the stance foot the capture point sits at lift-off in the periodic
+        alternating gait of the nominal width (3D LIPM, point foot): w / (exp(omega T) + 1), m."""
+        omega = math.sqrt(GRAVITY / self.com_height)
+        return self.step_width / (math.exp(omega * self.gait_cfg.stance_duration / k) + 1.0)
+
+    def _shift_then_walk(self, command: VelocityCommand, k: float, state: EstimatedState) -> None:
+        """Stand-to-walk: in double support move the CoM over the first stance foot until the
+        capture point reaches the periodic gait's lift-off offset, then lift the other foot."""
+        if self.shift_side is None:
+            self.shift_side = "right" if command.lateral < 0 else "left"
+        stance = "right" if self.shift_side == "left" else "left"
+        rot = heading_matrix(self.yaw_ref)
+        inward = -1.0 if stance == "left" else 1.0  # from the stance foot toward the middle, heading y
+        offset = self._periodic_offset(k)
+        target = state.sole[stance][:2] + rot @ np.array([self.support_centre, inward * offset])
+        self.stand_com = np.array([target[0], target[1], self.com_height])
+        xi = rot.T @ (capture_point(state.com, state.com_velocity, self.com_height) - state.sole[stance][:2])
+        if inward * xi[1] <= offset + self.gait_cfg.capture_margin:
+            self._start_walking(self.shift_side, k, reactive=False, state=state)
+            self.stand_com = None
 
     def _standing_com(self, state: EstimatedState) -> np.ndarray:
         """CoM target over the middle of both feet's support, at the nominal height."""

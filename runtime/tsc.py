@@ -236,12 +236,15 @@ class TaskSpaceController:
             if ref.contact[side]:
                 continue
             foot = kin["feet"][side]
-            pose, twist = foot["pose"], foot["twist"]
-            acc = np.empty(6)
-            acc[:3] = (target.acceleration + g.kp * (target.position - pose.translation)
-                       + g.kd * (target.velocity - twist[:3]))
-            acc[3:] = g.kp * (pose.rotation @ pin.log3(pose.rotation.T @ target.rotation)) - g.kd * twist[3:]
-            task(foot["jac"], acc - foot["drift"], g.weight)
+            pose, twist, jac = foot["pose"], foot["twist"], foot["jac"]
+            linear = (target.acceleration + g.kp * (target.position - pose.translation)
+                      + g.kd * (target.velocity - twist[:3]))
+            task(jac[:3], linear - foot["drift"][:3], g.weight)
+            # Orientation: pitch and yaw only, in the foot frame. A line foot without ankle roll
+            # cannot, and need not, choose its roll: the line lands whatever the roll.
+            angular = g.kp * (pose.rotation @ pin.log3(pose.rotation.T @ target.rotation)) - g.kd * twist[3:]
+            to_foot = pose.rotation.T[1:]
+            task(to_foot @ jac[3:], to_foot @ (angular - foot["drift"][3:]), g.weight)
 
         g = cfg.posture
         joint_acc = g.kp * (ref.joint_positions - q[7:]) - g.kd * v[6:]

@@ -40,6 +40,8 @@ class AdaptiveFrequency:
 @dataclass(frozen=True)
 class GaitConfig:
     stance_duration: float = field(metadata=check(gt=0.1, le=1.5, unit="s", doc="one step at K = 1"))
+    reactive_step_duration: float = field(metadata=check(gt=0.05, le=1.5, unit="s",
+                                                      doc="a step forced by a push from standing"))
     swing_height: float = field(metadata=check(gt=0.0, le=0.3, unit="m", doc="swing clearance above the line"))
     touchdown_height: float = field(metadata=check(gt=0.0, le=0.05, unit="m",
                                                    doc="a late-swing sole this low counts as landed"))
@@ -55,6 +57,9 @@ class GaitConfig:
     adaptive_frequency: AdaptiveFrequency
 
     def validate(self) -> None:
+        if self.reactive_step_duration > self.stance_duration:
+            raise ValueError(f"reactive_step_duration {self.reactive_step_duration} s must not exceed stance_duration "
+                             f"{self.stance_duration} s")
         af = self.adaptive_frequency
         if af.k_min > af.k_max:
             raise ValueError(f"adaptive_frequency.k_min {af.k_min} must not exceed k_max {af.k_max}")
