@@ -84,6 +84,8 @@ class Controller:
         self._last_tau = np.zeros(self.model.n_joints)
         self.yaw_ref: float | None = None
         self.stand_com: np.ndarray | None = None
+        self.velocity_trim = np.zeros(2)  # heading frame, m/s: integral of the stepping's velocity error
+        self._touchdowns: list[tuple[float, np.ndarray]] = []  # time and CoM at the last touchdowns
         self.shift_side: str | None = None  # the foot to lift once the stand-to-walk weight shift is done
         self.lift_off: np.ndarray | None = None
         self.step_target: np.ndarray | None = None
@@ -182,6 +184,7 @@ class Controller:
                          and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed)
             if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
                 self.counters.touchdowns += 1
+                self._trim_velocity(state, command)
                 if gait.mode == WALK:
                     self.lift_off = state.sole[gait.phase().swing].copy()
                 else:
@@ -190,7 +193,21 @@ class Controller:
             self.stand_com = self._standing_com(state)
         return gait.phase()
 
+    def _trim_velocity(self, state: EstimatedState, command: VelocityCommand) -> None:
+        """At a touchdown: the mean CoM velocity over the stride just ended (two steps, so that the
+        sideways sway cancels) against the command, integrated into the stride command (the LIPM's
+        stride offsets are only a model of the robot)."""
+        self._touchdowns = self._touchdowns[-2:] + [(self._last_time, state.com[:2].copy())]
+        if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
+            (t0, p0), _, (t1, p1) = self._touchdowns
+            mean = heading_matrix(self.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
+            error = np.array([command.forward, command.lateral]) - mean
+            limit = self.gait_cfg.velocity_trim_max
+            self.velocity_trim = np.clip(self.velocity_trim + self.gait_cfg.velocity_trim_gain * error, -limit, limit)
+
     def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
+        self._touchdowns = []
+        self.velocity_trim[:] = 0.0
         self.gait.start_walking(side, k, reactive)
         self.lift_off = state.sole[side].copy()
         self.shift_side = None
@@ -228,7 +245,7 @@ class Controller:
         stance = state.sole[phase.stance]
         limit = self.gait_cfg.stride_limit if self.strategy == "cp-bounded" else None
         xy = capture_point_step(state.com, state.com_velocity, stance, phase.swing, phase.remaining,
-                                phase.duration, np.array([command.forward, command.lateral]), self.yaw_ref,
+                                phase.duration, np.array([command.forward, command.lateral]) + self.velocity_trim, self.yaw_ref,
                                 self.step_width, limit)
         return np.array([xy[0], xy[1], 0.0])  # on the terrain plane z = 0
 

@@ -254,9 +254,10 @@ class TaskSpaceController:
         pq[...] += cfg.qdd_regularisation * np.eye(nv)
         for side in SIDES:
             cols = self.cols_wrench[side]
-            p[cols, cols] += cfg.wrench_weight * np.eye(WRENCH)
+            weights = np.repeat([cfg.force_weight, cfg.moment_weight], 3)
+            p[cols, cols] += np.diag(weights)
             reference = ref.wrench.get(side, np.zeros(WRENCH)) if ref.contact[side] else np.zeros(WRENCH)
-            lin[cols] -= cfg.wrench_weight * reference
+            lin[cols] -= weights * reference
         return p, lin
 
     def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:

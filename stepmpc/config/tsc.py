@@ -45,7 +45,8 @@ class TscConfig:
     torso: TaskGains  # torso (base link) orientation
     swing_foot: TaskGains  # sole frame of the swing foot, position and orientation
     posture: TaskGains  # every joint toward the nominal stance
-    wrench_weight: float = field(metadata=check(ge=0.0, doc="weight of (w - w_ref), per N^2"))
+    force_weight: float = field(metadata=check(ge=0.0, doc="weight of (F - F_ref), per N^2"))
+    moment_weight: float = field(metadata=check(ge=0.0, doc="weight of (m - m_ref) about the sole, per (N m)^2"))
     qdd_regularisation: float = field(metadata=check(gt=0.0, doc="weight of |qdd|^2"))
     joint_kd: float = field(metadata=check(ge=0.0, le=10.0, unit="N m s/rad",
                                            doc="joint damping sent with the torques (drivers' kd)"))
