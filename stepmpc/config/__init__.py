@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .loader import ConfigError, build_section, load_section as _load_file, read_toml, to_plain
+from .lmpc import LmpcConfig
 from .robot import RobotConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -20,6 +21,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 # section name -> (file name in the config directory, dataclass)
 SECTIONS: dict[str, tuple[str, type]] = {
     "robot": ("robot.toml", RobotConfig),
+    "lmpc": ("lmpc.toml", LmpcConfig),
 }
 
 

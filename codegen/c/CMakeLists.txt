@@ -1,0 +1,48 @@
+# Build of the generated LMPC solver (written by `stepmpc codegen`; no Python needed).
+#   cmake -S generated -B build/lmpc-native -DCMAKE_BUILD_TYPE=Release && cmake --build build/lmpc-native
+# aarch64:  add -DCMAKE_TOOLCHAIN_FILE=generated/toolchain-aarch64.cmake
+# Targets: stepmpc_lmpc_static (libstepmpc_lmpc.a), stepmpc_lmpc (libstepmpc_lmpc.so), lmpc_test.
+cmake_minimum_required(VERSION 3.13)
+project(stepmpc_lmpc C)
+
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+# -O3 (OSQP's own Makefile has no -O flag: 4x slower); -ffp-contract=off keeps results bitwise
+# equal across x86-64 and aarch64 (no fused multiply-add contraction).
+set(CMAKE_C_FLAGS_RELEASE "-O3 -DNDEBUG")
+set(STEPMPC_LMPC_FLAGS -ffp-contract=off -fno-math-errno)
+
+file(GLOB OSQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/osqp/src/*.c)
+set(SOURCES
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_casadi.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/osqp/stepmpc_lmpc_osqp_workspace.c
+  ${OSQP_SOURCES})
+set(INCLUDES
+  ${CMAKE_CURRENT_SOURCE_DIR}/include
+  ${CMAKE_CURRENT_SOURCE_DIR}/src
+  ${CMAKE_CURRENT_SOURCE_DIR}/osqp
+  ${CMAKE_CURRENT_SOURCE_DIR}/osqp/inc/public
+  ${CMAKE_CURRENT_SOURCE_DIR}/osqp/inc/private)
+
+add_library(stepmpc_lmpc_objects OBJECT ${SOURCES})
+target_include_directories(stepmpc_lmpc_objects PRIVATE ${INCLUDES})
+target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_LMPC_FLAGS})
+set_target_properties(stepmpc_lmpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(stepmpc_lmpc_static STATIC $<TARGET_OBJECTS:stepmpc_lmpc_objects>)
+set_target_properties(stepmpc_lmpc_static PROPERTIES OUTPUT_NAME stepmpc_lmpc)
+target_include_directories(stepmpc_lmpc_static PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(stepmpc_lmpc_static PUBLIC m)
+
+add_library(stepmpc_lmpc SHARED $<TARGET_OBJECTS:stepmpc_lmpc_objects>)
+target_include_directories(stepmpc_lmpc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(stepmpc_lmpc PUBLIC m)
+
+add_executable(lmpc_test ${CMAKE_CURRENT_SOURCE_DIR}/src/lmpc_test.c)
+target_compile_options(lmpc_test PRIVATE ${STEPMPC_LMPC_FLAGS})
+target_link_libraries(lmpc_test PRIVATE stepmpc_lmpc_static)
+
+install(TARGETS stepmpc_lmpc stepmpc_lmpc_static lmpc_test)
+install(FILES include/stepmpc_lmpc.h include/stepmpc_lmpc_dims.h DESTINATION include)
