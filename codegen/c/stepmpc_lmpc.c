@@ -4,6 +4,7 @@
 #include "stepmpc_lmpc.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 #include <time.h>
 
@@ -123,6 +124,25 @@ void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, doub
         if (delta_c_1) delta_c_1[i] = dc1[i];
         if (delta_c_2) delta_c_2[i] = dc2[i];
     }
+}
+
+void stepmpc_lmpc_get_info(const stepmpc_lmpc_workspace *ws, double *info) {
+    info[0] = ws->status;
+    info[1] = ws->iterations;
+    info[2] = ws->objective;
+    info[3] = ws->primal_residual;
+    info[4] = ws->dual_residual;
+    info[5] = ws->fill_time_s;
+    info[6] = ws->solve_time_s;
+}
+
+long stepmpc_lmpc_offset(int which) {
+    static const long offsets[] = {
+        offsetof(stepmpc_lmpc_workspace, p), offsetof(stepmpc_lmpc_workspace, P_x),
+        offsetof(stepmpc_lmpc_workspace, q), offsetof(stepmpc_lmpc_workspace, A_x),
+        offsetof(stepmpc_lmpc_workspace, l), offsetof(stepmpc_lmpc_workspace, u),
+        offsetof(stepmpc_lmpc_workspace, z)};
+    return (which >= 0 && which < (int)(sizeof offsets / sizeof offsets[0])) ? offsets[which] : -1;
 }
 
 int stepmpc_lmpc_dimension(int which) {

@@ -76,6 +76,14 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws);
 void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, double *u, double *step1,
                                double *step2, double *delta_c_1, double *delta_c_2);
 
+/* Status of the last solve as doubles, for bindings: info[0] status, [1] iterations,
+ * [2] objective, [3] primal residual, [4] dual residual, [5] fill time (s), [6] solve time (s). */
+#define STEPMPC_LMPC_N_INFO 7
+void stepmpc_lmpc_get_info(const stepmpc_lmpc_workspace *ws, double *info);
+
+/* Byte offset of a workspace field, for bindings: which 0 p, 1 P_x, 2 q, 3 A_x, 4 l, 5 u, 6 z. */
+long stepmpc_lmpc_offset(int which);
+
 /* Dimensions, for bindings that cannot read the macros. */
 int stepmpc_lmpc_dimension(int which);  /* which: 0 N, 1 NP, 2 NZ, 3 NC, 4 NNZ_P, 5 NNZ_A */
 unsigned long stepmpc_lmpc_workspace_size(void);

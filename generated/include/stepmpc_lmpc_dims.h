@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash db015924add274599284a2ef05efc06c31a11cff0b5792460e25fded22f666e5. */
+ * Input hash cdaad058f8240e331adb6c86faf876e51163d1fd571779177e0aaef1ff3819f4. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -536,11 +536,11 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][147]=a006;
   if (res[0]!=0) res[0][148]=a006;
   if (res[0]!=0) res[0][149]=a006;
-  a010=2.0000000000000001e-04;
+  a010=2.0000000000000000e-02;
   if (res[0]!=0) res[0][150]=a010;
   if (res[0]!=0) res[0][151]=a010;
   if (res[0]!=0) res[0][152]=a010;
-  a011=2.0000000000000000e-02;
+  a011=2.;
   if (res[0]!=0) res[0][153]=a011;
   if (res[0]!=0) res[0][154]=a011;
   if (res[0]!=0) res[0][155]=a011;
@@ -1116,7 +1116,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[1]!=0) res[1][149]=a006;
   if (res[1]!=0) res[1][150]=a006;
   if (res[1]!=0) res[1][151]=a006;
-  a004=-4.8831289974000019e-02;
+  a004=-4.8831289974000018e+00;
   if (res[1]!=0) res[1][152]=a004;
   if (res[1]!=0) res[1][153]=a006;
   if (res[1]!=0) res[1][154]=a006;

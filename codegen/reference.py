@@ -1,0 +1,98 @@
+"""The same LMPC in Python: the QP built by CasADi's virtual machine and solved by osqp-python
+(the "Python path" of `stepmpc bench lmpc` and the reference of the parity tests), and a second,
+independent solver (proxsuite) on the same QP data.
+
+QP form as in `formulation`: min 1/2 z'Pz + q'z  s.t.  l <= Az <= u.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from stepmpc.config import Config
+
+from . import pipeline
+from .formulation import OSQP_INFINITY, QpFunctions
+
+
+@dataclass(frozen=True)
+class QpData:
+    """One QP: P upper triangle and A as scipy CSC (structural pattern kept), q, l, u."""
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray
+    u: np.ndarray
+
+    def full_p(self) -> sp.csc_matrix:
+        """P with both triangles."""
+        return (self.P + sp.triu(self.P, 1).T).tocsc()
+
+
+class PythonLmpc:
+    """QP data from CasADi in Python, solved by osqp-python with the config's OSQP settings
+    (warm-started between calls, as the generated solver is)."""
+
+    def __init__(self, config: Config, functions: QpFunctions | None = None):
+        import osqp
+
+        body = pipeline.check_consistency(config)
+        self.functions = functions or pipeline.build_functions(config, body)
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(*pipeline.osqp_setup_data(self.functions, pipeline.setup_parameters(config, body)),
+                         **pipeline.osqp_settings(config.lmpc))
+
+    def qp_data(self, p: np.ndarray) -> QpData:
+        values = self.functions.qp_data(p=p)
+
+        def csc(name):
+            s = self.functions.qp_data.sparsity_out(name)
+            return sp.csc_matrix((np.asarray(values[name].nonzeros(), float), np.asarray(s.row()),
+                                  np.asarray(s.colind())), shape=s.shape)
+
+        return QpData(csc("P"), np.asarray(values["q"]).ravel(), csc("A"),
+                      np.asarray(values["l"]).ravel(), np.asarray(values["u"]).ravel())
+
+    def solve(self, p: np.ndarray):
+        """Build the QP from parameters p and solve it; returns osqp-python's result."""
+        return self.solve_qp(self.qp_data(p))
+
+    def solve_qp(self, qp: QpData):
+        self._osqp.update(q=qp.q, l=qp.l, u=qp.u, Px=qp.P.data, Ax=qp.A.data)
+        return self._osqp.solve()
+
+
+class ProxsuiteSolver:
+    """proxsuite's sparse QP solver on the same data, warm-started from its previous solution."""
+
+    def __init__(self, n_variables: int, n_constraints: int, eps_abs: float = 1e-9):
+        self._n, self._m = n_variables, n_constraints
+        self._eps = eps_abs
+        self._last = None
+
+    def solve(self, qp: QpData) -> np.ndarray:
+        import proxsuite
+
+        # proxsuite takes equalities separately; l == u rows are equalities.
+        eq = qp.l == qp.u
+        ineq = ~eq
+        a = qp.A.tocsr()
+        solver = proxsuite.proxqp.sparse.QP(self._n, int(eq.sum()), int(ineq.sum()))
+        solver.settings.eps_abs = self._eps
+        solver.settings.eps_rel = 0.0
+        solver.settings.verbose = False
+        if self._last is not None:
+            solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+        lower = np.where(qp.l[ineq] <= -OSQP_INFINITY, -1e20, qp.l[ineq])
+        upper = np.where(qp.u[ineq] >= OSQP_INFINITY, 1e20, qp.u[ineq])
+        solver.init(qp.full_p(), qp.q, a[eq].tocsc(), qp.l[eq], a[ineq].tocsc(), lower, upper)
+        if self._last is None:
+            solver.solve()
+        else:
+            solver.solve(*self._last)
+        self._last = (solver.results.x.copy(), solver.results.y.copy(), solver.results.z.copy())
+        return solver.results.x.copy()
