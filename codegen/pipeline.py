@@ -115,7 +115,7 @@ def setup_parameters(config: Config, body) -> np.ndarray:
     return p
 
 
-def _dims_header(fn, horizon: int, record: dict) -> str:
+def _dims_header(fn, horizon: int, rho: float, record: dict) -> str:
     from stepmpc.runtime.lmpc_layout import N_INPUT, N_STATE, decision_blocks, parameter_blocks
 
     lines = [
@@ -128,6 +128,7 @@ def _dims_header(fn, horizon: int, record: dict) -> str:
         f"#define STEPMPC_LMPC_NZ {fn.n_variables}         /* QP variables */",
         f"#define STEPMPC_LMPC_NC {fn.n_constraints}         /* QP constraints */",
         f"#define STEPMPC_LMPC_NNZ_P {fn.p_sparsity.nnz()}", f"#define STEPMPC_LMPC_NNZ_A {fn.a_sparsity.nnz()}",
+        f"#define STEPMPC_LMPC_RHO {rho!r}  /* OSQP's configured initial rho */",
         "", "/* Offsets into the parameter vector p */",
     ]
     lines += [f"#define STEPMPC_LMPC_P_{b.name.upper()} {b.offset}  /* {b.shape} */"
@@ -215,7 +216,7 @@ def emit_c(fn, config: Config, body, record: dict, target: Path) -> None:
     _emit_casadi(fn, target / "src")
     _emit_osqp(fn, config, body, target / "osqp")
     shutil.copy(C_TEMPLATES / "stepmpc_lmpc.h", target / "include")
-    (target / "include" / "stepmpc_lmpc_dims.h").write_text(_dims_header(fn, cfg.horizon, record))
+    (target / "include" / "stepmpc_lmpc_dims.h").write_text(_dims_header(fn, cfg.horizon, cfg.osqp.rho, record))
     for name in ("stepmpc_lmpc.c", "lmpc_test.c"):
         shutil.copy(C_TEMPLATES / name, target / "src")
     for name in ("CMakeLists.txt", "toolchain-aarch64.cmake"):

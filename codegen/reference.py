@@ -67,32 +67,48 @@ class PythonLmpc:
 
 
 class ProxsuiteSolver:
-    """proxsuite's sparse QP solver on the same data, warm-started from its previous solution."""
+    """proxsuite's sparse proximal QP solver on the same data (l == u rows as equalities), set up
+    once and then updated in place and warm-started from its previous solution."""
 
-    def __init__(self, n_variables: int, n_constraints: int, eps_abs: float = 1e-9):
-        self._n, self._m = n_variables, n_constraints
+    def __init__(self, n_variables: int, eps_abs: float = 1e-9):
+        self._n = n_variables
         self._eps = eps_abs
-        self._last = None
+        self._solver = None
+        self._eq = None
+
+    def _split(self, qp: QpData):
+        eq = self._eq
+        a = qp.A.tocsr()
+        lower = np.maximum(qp.l[~eq], -1e20)
+        upper = np.minimum(qp.u[~eq], 1e20)
+        return qp.full_p(), qp.q, a[eq].tocsc(), qp.l[eq], a[~eq].tocsc(), lower, upper
 
     def solve(self, qp: QpData) -> np.ndarray:
+        """The primal solution z of `qp`."""
         import proxsuite
 
-        # proxsuite takes equalities separately; l == u rows are equalities.
-        eq = qp.l == qp.u
-        ineq = ~eq
-        a = qp.A.tocsr()
-        solver = proxsuite.proxqp.sparse.QP(self._n, int(eq.sum()), int(ineq.sum()))
-        solver.settings.eps_abs = self._eps
-        solver.settings.eps_rel = 0.0
-        solver.settings.verbose = False
-        if self._last is not None:
-            solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-        lower = np.where(qp.l[ineq] <= -OSQP_INFINITY, -1e20, qp.l[ineq])
-        upper = np.where(qp.u[ineq] >= OSQP_INFINITY, 1e20, qp.u[ineq])
-        solver.init(qp.full_p(), qp.q, a[eq].tocsc(), qp.l[eq], a[ineq].tocsc(), lower, upper)
-        if self._last is None:
+        if self._solver is None:
+            self._eq = qp.l == qp.u
+            solver = proxsuite.proxqp.sparse.QP(self._n, int(self._eq.sum()), int((~self._eq).sum()))
+            solver.settings.eps_abs = self._eps
+            solver.settings.eps_rel = 0.0
+            solver.settings.verbose = False
+            solver.init(*self._split(qp))
             solver.solve()
+            solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._solver = solver
         else:
-            solver.solve(*self._last)
-        self._last = (solver.results.x.copy(), solver.results.y.copy(), solver.results.z.copy())
-        return solver.results.x.copy()
+            if not np.array_equal(qp.l == qp.u, self._eq):
+                raise ValueError("the equality rows changed between problems")
+            self._solver.update(*self._split(qp))
+            self._solver.solve()
+        return self._solver.results.x.copy()
+
+    def solve_split(self, split) -> np.ndarray:
+        """Update with pre-split data (from `split`) and solve: the solver's own time only."""
+        self._solver.update(*split)
+        self._solver.solve()
+        return self._solver.results.x.copy()
+
+    def split(self, qp: QpData):
+        return self._split(qp)

@@ -21,7 +21,7 @@ from stepmpc.runtime.lmpc import LmpcParameters
 @dataclass(frozen=True)
 class Gait:
     speed: float = 0.3          # m/s forward
-    stance_time: float = 0.36   # s per single stance
+    stance_time: float = 0.3    # s per single stance (shorter than the 0.4 s horizon: one or two steps)
     step_width: float = 0.2     # m between the feet
     sway: float = 0.03          # m lateral CoM amplitude
     tick: float = 0.02          # s between LMPC calls

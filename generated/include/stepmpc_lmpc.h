@@ -57,7 +57,7 @@ typedef struct {
     double solve_time_s;                       /* time in osqp_solve, s */
 } stepmpc_lmpc_workspace;
 
-/* Initialise ws and cold-start the solver. Returns 0. */
+/* Initialise ws and cold-start the solver (iterates zero, rho back to its configured value). Returns 0. */
 int stepmpc_lmpc_init(stepmpc_lmpc_workspace *ws);
 
 /* Compute the QP data (P_x, q, A_x, l, u) from ws->p without solving. Returns 0, or

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash cdaad058f8240e331adb6c86faf876e51163d1fd571779177e0aaef1ff3819f4. */
+ * Input hash ac5c2eb4f92b73111ce8ad20e8c63c7149645eb72ff69f730119dae6d7304d51. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
@@ -11,6 +11,7 @@
 #define STEPMPC_LMPC_NC 286         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
 #define STEPMPC_LMPC_NNZ_A 1596
+#define STEPMPC_LMPC_RHO 0.1  /* OSQP's configured initial rho */
 
 /* Offsets into the parameter vector p */
 #define STEPMPC_LMPC_P_X_T 0  /* (15,) */

@@ -24,6 +24,8 @@ int stepmpc_lmpc_init(stepmpc_lmpc_workspace *ws) {
     memset(ws, 0, sizeof *ws);
     ws->status = STEPMPC_LMPC_UNSOLVED;
     osqp_cold_start(SOLVER);
+    /* Adaptive rho changes rho during solves; start every run from the configured one. */
+    osqp_update_rho(SOLVER, STEPMPC_LMPC_RHO);
     return 0;
 }
 

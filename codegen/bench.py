@@ -1,0 +1,121 @@
+"""`stepmpc bench lmpc`: the generated LMPC against the Python path, a peer solver and a floor.
+
+All figures come from one run on one walking-like sequence (codegen.scenarios), in microseconds:
+  c_full_update_us   LmpcParameters in, fill, solve, solution out, through the ctypes binding;
+  c_loop_us          the same inside the C test program (no Python);
+  python_path_us     the same QP built by CasADi in Python and solved by osqp-python;
+  peer_solver_us     proxsuite (sparse, warm-started, eps_abs as OSQP's) on the same QP data;
+  kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
+                     [[P + sigma I, A'], [A, -I / rho]], a floor for any method that solves it once.
+Timing is wall-clock and noisy (shared machine): read the medians and the ratios.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stepmpc.config import Config
+
+from . import pipeline
+from .build import ensure_built
+from .reference import ProxsuiteSolver, PythonLmpc
+from .scenarios import walking_sequence
+
+KKT_SAMPLES = 50
+
+
+def _stats(values_us) -> dict:
+    values = np.asarray(values_us, float)
+    return {"median": round(float(np.median(values)), 2), "p99": round(float(np.percentile(values, 99)), 2)}
+
+
+def _timed(fn, items) -> tuple[list[float], list]:
+    times, results = [], []
+    for item in items:
+        start = time.perf_counter()
+        results.append(fn(item))
+        times.append(1e6 * (time.perf_counter() - start))
+    return times, results
+
+
+def kkt_floor_us(qp, rho: float, sigma: float) -> float:
+    import scipy.linalg
+
+    p = qp.full_p().toarray()
+    a = qp.A.toarray()
+    n, m = a.shape[1], a.shape[0]
+    kkt = np.block([[p + sigma * np.eye(n), a.T], [a, -np.eye(m) / rho]])
+    rhs = np.r_[-qp.q, np.zeros(m)]
+    times = []
+    for _ in range(KKT_SAMPLES):
+        start = time.perf_counter()
+        scipy.linalg.lu_solve(scipy.linalg.lu_factor(kkt, check_finite=False), rhs, check_finite=False)
+        times.append(1e6 * (time.perf_counter() - start))
+    return float(np.median(times))
+
+
+def c_loop(vectors: np.ndarray, build: Path) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        params, out = Path(tmp) / "params.bin", Path(tmp) / "solutions.bin"
+        vectors.astype("<f8").tofile(params)
+        result = subprocess.run([str(build / "lmpc_test"), str(params), str(out)], capture_output=True, text=True,
+                                check=True)
+    import json
+
+    return json.loads(result.stdout)
+
+
+def run(config: Config, problems: int) -> dict:
+    from stepmpc.runtime.lmpc import LmpcSolver
+
+    cfg = config.lmpc
+    body = pipeline.check_consistency(config)
+    foot = config.robot.foot
+    sequence = walking_sequence(problems, cfg.horizon, cfg.nominal_ts, body.mass, body.com_height,
+                                (foot.heel_length, foot.toe_length))
+    vectors = np.array([p.pack(cfg.horizon) for p in sequence])
+
+    solver = LmpcSolver()
+    c_times, c_solutions = _timed(solver.solve, sequence)
+    loop = c_loop(vectors, ensure_built("native"))
+
+    reference = PythonLmpc(config)
+    py_times, _ = _timed(reference.solve, vectors)
+
+    qps = [reference.qp_data(v) for v in vectors]
+    peer = ProxsuiteSolver(reference.functions.n_variables, eps_abs=cfg.osqp.eps_abs)
+    peer.solve(qps[0])
+    splits = [peer.split(qp) for qp in qps]
+    peer_times, _ = _timed(peer.solve_split, splits)
+    floor = kkt_floor_us(qps[len(qps) // 2], cfg.osqp.rho, cfg.osqp.sigma)
+
+    c_stats = _stats(c_times)
+    peer_stats = _stats(peer_times)
+    py_stats = _stats(py_times)
+    iterations = [s.iterations for s in c_solutions]
+    statuses = [s.status.name for s in c_solutions]
+    return {
+        "horizon": cfg.horizon,
+        "n_variables": solver.n_variables,
+        "n_constraints": solver.n_constraints,
+        "nnz_P": solver.nnz_p,
+        "nnz_A": solver.nnz_a,
+        "problems": problems,
+        "c_full_update_us": c_stats,
+        "c_loop_us": {"median": round(loop["median_us"], 2), "p99": round(loop["p99_us"], 2)},
+        "python_path_us": py_stats,
+        "speedup_median": round(py_stats["median"] / c_stats["median"], 2),
+        "iterations": {"median": float(np.median(iterations)), "p99": float(np.percentile(iterations, 99))},
+        "status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
+        "peer_solver": "proxsuite.proxqp.sparse (warm start, eps_abs as OSQP's, eps_rel 0)",
+        "peer_solver_us": peer_stats,
+        "kkt_floor_us": {"median": round(floor, 2)},
+        "vs_peer": round(c_stats["median"] / peer_stats["median"], 3),
+        "vs_floor": round(c_stats["median"] / floor, 3),
+        "osqp_settings": pipeline.osqp_settings(cfg),
+    }
