@@ -6,13 +6,17 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
   python_path_us     the same QP built by CasADi in Python and solved by osqp-python;
   peer_solver_us     proxsuite (sparse, warm-started, eps_abs as OSQP's) on the same QP data;
   kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
-                     [[P + sigma I, A'], [A, -I / rho]], a floor for any method that solves it once.
+                     [[P + sigma I, A'], [A, -I / rho]] (single-threaded), a floor for any method
+                     that solves it once with dense linear algebra.
 Timing is wall-clock and noisy (shared machine): read the medians and the ratios.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -43,20 +47,34 @@ def _timed(fn, items) -> tuple[list[float], list]:
     return times, results
 
 
-def kkt_floor_us(qp, rho: float, sigma: float) -> float:
-    import scipy.linalg
+_FLOOR_SCRIPT = """
+import sys, time, numpy as np, scipy.linalg
+kkt = np.load(sys.argv[1]); rhs = np.load(sys.argv[2]); times = []
+for _ in range(int(sys.argv[3])):
+    start = time.perf_counter()
+    scipy.linalg.lu_solve(scipy.linalg.lu_factor(kkt, check_finite=False), rhs, check_finite=False)
+    times.append(1e6 * (time.perf_counter() - start))
+print(float(np.median(times)))
+"""
 
+
+def kkt_floor_us(qp, rho: float, sigma: float) -> float:
+    """Median time of one dense LU factorisation + solve (LAPACK getrf/getrs via scipy) of the
+    KKT matrix, in a single-threaded subprocess (a multi-threaded BLAS on a busy 2-core machine
+    measures contention, not the floor)."""
     p = qp.full_p().toarray()
     a = qp.A.toarray()
     n, m = a.shape[1], a.shape[0]
     kkt = np.block([[p + sigma * np.eye(n), a.T], [a, -np.eye(m) / rho]])
     rhs = np.r_[-qp.q, np.zeros(m)]
-    times = []
-    for _ in range(KKT_SAMPLES):
-        start = time.perf_counter()
-        scipy.linalg.lu_solve(scipy.linalg.lu_factor(kkt, check_finite=False), rhs, check_finite=False)
-        times.append(1e6 * (time.perf_counter() - start))
-    return float(np.median(times))
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    with tempfile.TemporaryDirectory() as tmp:
+        np.save(Path(tmp) / "kkt.npy", kkt)
+        np.save(Path(tmp) / "rhs.npy", rhs)
+        result = subprocess.run([sys.executable, "-c", _FLOOR_SCRIPT, str(Path(tmp) / "kkt.npy"),
+                                 str(Path(tmp) / "rhs.npy"), str(KKT_SAMPLES)],
+                                capture_output=True, text=True, check=True, env=env)
+    return float(result.stdout)
 
 
 def c_loop(vectors: np.ndarray, build: Path) -> dict:
@@ -65,8 +83,6 @@ def c_loop(vectors: np.ndarray, build: Path) -> dict:
         vectors.astype("<f8").tofile(params)
         result = subprocess.run([str(build / "lmpc_test"), str(params), str(out)], capture_output=True, text=True,
                                 check=True)
-    import json
-
     return json.loads(result.stdout)
 
 
