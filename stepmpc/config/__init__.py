@@ -16,6 +16,7 @@ from .loader import ConfigError, build_section, load_section as _load_file, read
 from .estimator import EstimatorConfig
 from .gait import GaitConfig
 from .hardware import HardwareConfig
+from .lmpc import LmpcConfig
 from .robot import RobotConfig
 from .tsc import TscConfig
 
@@ -25,6 +26,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 SECTIONS: dict[str, tuple[str, type]] = {
     "robot": ("robot.toml", RobotConfig),
     "hardware": ("hardware.toml", HardwareConfig),
+    "lmpc": ("lmpc.toml", LmpcConfig),
     "tsc": ("tsc.toml", TscConfig),
     "estimator": ("estimator.toml", EstimatorConfig),
     "gait": ("gait.toml", GaitConfig),
