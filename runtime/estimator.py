@@ -85,12 +85,14 @@ class StateEstimator:
         return out
 
     def reset(self, packet: SensorPacket) -> None:
-        """Start from a standing robot: both soles on the plane z = 0, base above them, at rest."""
+        """Start from a standing robot at rest: the world origin under the base (x = y = 0), the
+        lowest heel or toe point on the plane z = 0."""
         rot = quat_to_rotation(packet.imu_quat_xyzw)
+        q = self.model.configuration(packet.joint_position, base_quat_xyzw=pin.Quaternion(rot).coeffs())
+        lowest = min(p[2] for p in self.model.contact_points_in_world(q).values())
         legs = self._leg_kinematics(packet.joint_position, np.zeros(self.model.n_joints))
         rel = {side: rot @ legs[side][0] for side in SIDES}
-        base = -np.mean([rel[side] for side in SIDES], axis=0)
-        base[2] = -min(rel[side][2] for side in SIDES)
+        base = np.array([0.0, 0.0, -lowest])
         self.x[:] = 0.0
         self.x[0:3] = base
         for i, side in enumerate(SIDES):
@@ -130,12 +132,14 @@ class StateEstimator:
         # Measure: leg kinematics of every foot (swing feet only loosely), stance soles on z = 0.
         legs = self._leg_kinematics(joints, self.joint_velocity)
         rows, values, noise = [], [], []
+        foot = self.model.robot.foot
+        ends = np.array([[-foot.heel_length, 0.0, 0.0], [foot.toe_length, 0.0, 0.0]])  # in the sole frame
         for i, side in enumerate(SIDES):
-            rel, rel_vel, _ = legs[side]
+            rel, rel_vel, rel_rot = legs[side]
             rel_w = rot @ rel
-            foot = slice(6 + 3 * i, 9 + 3 * i)
+            cols = slice(6 + 3 * i, 9 + 3 * i)
             h = np.zeros((3, N_STATE))
-            h[:, foot] = np.eye(3)
+            h[:, cols] = np.eye(3)
             h[:, 0:3] = -np.eye(3)
             rows.append(h)
             values.append(rel_w)
@@ -146,10 +150,11 @@ class StateEstimator:
                 rows.append(h)
                 values.append(np.cross(omega, rel_w) + rot @ rel_vel)
                 noise += [cfg.velocity_std ** 2] * 3
+                # The lower of heel and toe rests on the terrain plane z = 0.
                 h = np.zeros((1, N_STATE))
-                h[0, foot.start + 2] = 1.0
+                h[0, cols.start + 2] = 1.0
                 rows.append(h)
-                values.append(np.zeros(1))
+                values.append(np.array([-min((rot @ rel_rot @ ends.T)[2])]))
                 noise.append(cfg.foot_height_std ** 2)
         h = np.vstack(rows)
         z = np.concatenate(values)

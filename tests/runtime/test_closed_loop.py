@@ -1,0 +1,47 @@
+"""The issue's acceptance criteria, shortened, in lockstep against the emulator (sensor noise and
+latency as configured): standing, walking forward, sideways and turning."""
+
+import numpy as np
+import pytest
+
+from stepmpc.messages import VelocityCommand
+
+from runtime_closed_loop import run
+
+
+def after(t0: float, **velocity):
+    return lambda t: VelocityCommand(**velocity) if t >= t0 else VelocityCommand()
+
+
+def test_stands_with_the_torso_at_its_nominal_height(config, robot_model):
+    result = run(config, "stand", 3.0)
+    assert result.fall is None
+    nominal = robot_model.nominal_configuration[2]
+    assert np.abs(result.base[:, 2] - nominal).max() < 0.02
+    assert np.abs(result.base[:, :2]).max() < 0.03  # and it stays where it stood
+    assert result.controller.counters.qp_failures == 0
+    assert result.controller.counters.touchdowns == 0  # no step needed
+
+
+def test_walks_forward_at_the_commanded_half_metre_per_second(config):
+    result = run(config, "walk", 7.0)  # the scenario commands 0.5 m/s from t = 1 s
+    assert result.fall is None, result.fall
+    velocity = result.mean_velocity(4.0, 7.0)
+    assert abs(velocity[0] - 0.5) < 0.05, velocity
+    assert result.controller.counters.qp_failures < 0.01 * len(result.time)  # rare, and covered by the fallback
+
+
+@pytest.mark.parametrize("lateral", [0.2, -0.2])
+def test_walks_sideways(config, lateral):
+    result = run(config, "stand", 6.0, command=after(0.5, lateral=lateral))
+    assert result.fall is None, result.fall
+    velocity = result.mean_velocity(3.0, 6.0)
+    assert abs(velocity[1] - lateral) < 0.1 * abs(lateral), velocity
+    assert abs(velocity[0]) < 0.05, velocity
+
+
+def test_turns_on_the_spot(config):
+    result = run(config, "stand", 6.0, command=after(0.5, yaw_rate=0.4))
+    assert result.fall is None, result.fall
+    assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < 0.04
+    assert np.linalg.norm(result.mean_velocity(3.0, 6.0)) < 0.1
