@@ -29,6 +29,7 @@ from stepmpc.model import GRAVITY, SIDES, RobotModel
 from .agf import AdaptiveGaitFrequency
 from .estimator import EstimatedState, StateEstimator
 from .gait import STAND, WALK, GaitPhase, GaitScheduler
+from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, heading_matrix
 from .swing import swing_target, yaw_rotation
 from .tsc import TaskSpaceController, TscReference
@@ -40,7 +41,8 @@ TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * thi
 class ControllerCounters:
     """What the session summary reports: fault counts and compute samples (microseconds)."""
 
-    qp_failures: int = 0
+    qp_failures: int = 0  # TSC QPs that failed: previous torques sent again
+    lmpc_failures: int = 0  # LMPC solves not usable: previous plan kept
     rejected_packets: int = 0
     touchdowns: int = 0
     tsc_us: list[float] = field(default_factory=list)
@@ -58,9 +60,6 @@ class Controller:
     def __init__(self, config: Config, strategy: str = "cp-bounded"):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
-        if strategy == "lmpc":
-            raise NotImplementedError("the lmpc strategy needs the LMPC binding (stepmpc.runtime.lmpc), "
-                                      "not wired yet: use cp-bounded or cp-unbounded")
         self.strategy = strategy
         self.model = RobotModel(config.robot)
         self.gait_cfg = config.gait
@@ -77,6 +76,12 @@ class Controller:
         self.step_width = float(soles["left"][1] - soles["right"][1])
         foot = config.robot.foot
         self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
+        self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length)
+                        if strategy == "lmpc" else None)
+        self._planned_stance: str | None = None  # the stance foot of the current plan
+        self._last_plan_time = -np.inf
+        self._last_wrench = {side: np.zeros(6) for side in SIDES}
+        self.k = 1.0
         self._data = self.model.model.createData()
         self._last_seq: int | None = None
         self._last_time = 0.0
@@ -117,7 +122,7 @@ class Controller:
         if self.yaw_ref is None:
             self.yaw_ref = _yaw(state.rotation)
         self.yaw_ref += command.yaw_rate * dt
-        k = self._gait_frequency(dt, sensor, state)
+        k = self.k = self._gait_frequency(dt, sensor, state)
         phase = self._transitions(dt, k, state, command)
         ref = self._reference(phase, state, command)
         start = time.perf_counter_ns()
@@ -125,6 +130,7 @@ class Controller:
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
         if result.ok:
             self._last_tau = result.tau
+            self._last_wrench = result.wrench
             qd_des = state.v[6:] + result.qdd[6:] * dt
         else:
             self.counters.qp_failures += 1
@@ -266,11 +272,48 @@ class Controller:
         acc[:2] = GRAVITY / height * (state.com[:2] - stance[:2])
         com_pos = np.array([state.com[0], state.com[1], stance[2] + height])
         com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
+        wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
         self.step_target = self._plan_step(phase, state, command)
+        sample = self._lmpc(phase, state, command) if self.planner is not None else None
+        if sample is not None:
+            # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
+            # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
+            com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
+            self.step_target = np.array([*self.planner.plan.step1[:2], 0.0])
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
         target = swing_target(self.lift_off, self.step_target, landing_yaw, phase.elapsed, phase.duration,
                               self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
-        wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
         return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
                             torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
                             wrench={phase.stance: wrench}, swing={phase.swing: target})
+
+    def _lmpc(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> PlanSample | None:
+        """Re-plan every lmpc_period and at every touchdown; the plan's sample now (None: no plan
+        for this stance yet, the capture-point step stands in)."""
+        now = self._last_time
+        due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
+        if due or self._planned_stance != phase.stance:
+            planner = self.planner
+            ts = planner.cfg.nominal_ts / self.k
+            rot = heading_matrix(self.yaw_ref)
+            velocity_heading = np.array([command.forward, command.lateral])
+            first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
+            sole_yaw = _yaw(state.sole_rotation[phase.stance])
+            params = planner.parameters(
+                state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
+                self._last_wrench[phase.stance], self.gait.eta(planner.horizon, ts), ts, rot @ velocity_heading,
+                self.com_height, self.yaw_ref, command.yaw_rate,
+                nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
+                              self.step_width),
+                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
+            start = time.perf_counter_ns()
+            solution = planner.solve(params, now)
+            self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
+            self._last_plan_time = now
+            if solution.status.usable:
+                self._planned_stance = phase.stance
+            else:
+                self.counters.lmpc_failures += 1
+        if self._planned_stance != phase.stance:
+            return None
+        return self.planner.sample(now)

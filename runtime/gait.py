@@ -95,14 +95,17 @@ class GaitScheduler:
         return True
 
     def eta(self, n: int, ts: float) -> np.ndarray:
-        """The LMPC's step schedule (Ding et al. 2022, eq. (8)): eta_k = 1 if a touchdown falls in
-        stage k of a horizon of n stages of ts s (steps repeat every `duration`), else 0."""
+        """The LMPC's step schedule (Ding et al. 2022, eq. (8)) over n stages of ts s: eta_k = 1 if
+        a touchdown falls in ((k - 1) ts, k ts] from now (a late touchdown, due now, is stage 0);
+        later steps follow every stance_duration. At most two steps."""
         eta = np.zeros(n, dtype=int)
         if self.mode != WALK:
             return eta
         t_next = self.duration - self.elapsed
-        while t_next < n * ts:
-            k = max(0, int(math.floor(t_next / ts)))
-            eta[min(k, n - 1)] = 1
+        while eta.sum() < 2:
+            k = max(0, int(math.ceil(t_next / ts - 1e-9)))
+            if k >= n:
+                break
+            eta[k] = 1
             t_next += self.duration
         return eta

@@ -1,0 +1,110 @@
+"""The LMPC as the stepping strategy: builds its problem from the estimate and the gait, keeps
+the last usable plan, and samples it for the TSC between re-plans (Ding et al. 2022, sec. II).
+
+Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the
+LMPC identifies it with Theta_dot), stance sole point c]; u_t the stance wrench the TSC last
+applied; x_ref from the velocity command (CoM advancing at the commanded velocity at the nominal
+height, torso level at the commanded heading); eta from the gait schedule with Ts = nominal_ts / K
+(eq. (15)); terrain plane z = 0; the nominal steps of the footstep regulariser from the
+capture-point heuristic of `stepping` (the first step; the second one stride further).
+
+Fault handling: a solve that is not usable (iteration cap, infeasible, ...) keeps the previous
+plan, read further along in time (the plan "shifted"), and is counted by the caller.
+Units SI; world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from stepmpc.config.lmpc import LmpcConfig
+from stepmpc.model import GRAVITY
+
+from .lmpc import LmpcParameters, LmpcSolution, LmpcSolver
+from .stepping import heading_matrix
+
+
+@dataclass
+class PlanSample:
+    """The plan at one instant: CoM position, velocity (m, m/s), acceleration (m/s^2), torso
+    rotation (base -> world) and angular velocity (rad/s), stance wrench u (world, about c)."""
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    torso_rotation: np.ndarray
+    torso_angular_velocity: np.ndarray
+    wrench: np.ndarray
+
+
+class LmpcPlanner:
+    def __init__(self, cfg: LmpcConfig, mass: float, heel_length: float, toe_length: float):
+        self.cfg = cfg
+        self.mass = mass
+        self.heel_length = heel_length
+        self.toe_length = toe_length
+        self.solver = LmpcSolver()
+        self.horizon = self.solver.horizon
+        self.plan: LmpcSolution | None = None
+        self.plan_time = 0.0
+        self.plan_ts = cfg.nominal_ts
+        self.plan_stance = np.zeros(3)
+
+    def reset(self) -> None:
+        """Forget the plan (a new walking sequence begins)."""
+        self.plan = None
+        self.solver.reset()
+
+    def parameters(self, com, com_velocity, rotation, angular_velocity, stance, wrench, eta, ts: float,
+                   velocity_world, height: float, yaw_ref: float, yaw_rate: float, nominal_steps,
+                   foot_yaw) -> LmpcParameters:
+        """The problem of the module docstring (arguments SI, world frame; `velocity_world` the
+        commanded horizontal velocity, `height` the CoM height above the stance sole)."""
+        x_t = np.concatenate([com, pin.rpy.matrixToRpy(rotation), com_velocity, angular_velocity, stance])
+        x_t[5] = yaw_ref + np.angle(np.exp(1j * (x_t[5] - yaw_ref)))  # yaw unwrapped next to the reference
+        steps = np.arange(1, self.horizon + 1) * ts
+        x_ref = np.zeros((self.horizon, 15))
+        x_ref[:, 0:2] = com[:2] + np.outer(steps, velocity_world)
+        x_ref[:, 2] = stance[2] + height
+        x_ref[:, 5] = yaw_ref + yaw_rate * steps
+        x_ref[:, 6:8] = velocity_world
+        x_ref[:, 11] = yaw_rate
+        x_ref[:, 12:15] = stance
+        return LmpcParameters(x_t=x_t, u_t=np.asarray(wrench, float), x_ref=x_ref, eta=np.asarray(eta, float),
+                              ts=ts, plane_normal=np.array([0.0, 0.0, 1.0]), plane_offset=0.0,
+                              nominal_steps=np.asarray(nominal_steps, float), foot_yaw=np.asarray(foot_yaw, float),
+                              heel_length=self.heel_length, toe_length=self.toe_length)
+
+    def solve(self, params: LmpcParameters, now: float) -> LmpcSolution:
+        """Solve; a usable solution becomes the plan from time `now` (s)."""
+        solution = self.solver.solve(params)
+        if solution.status.usable:
+            self.plan, self.plan_time, self.plan_ts = solution, now, params.ts
+            self.plan_stance = params.x_t[12:15].copy()
+        return solution
+
+    def sample(self, now: float) -> PlanSample | None:
+        """The plan at time `now` (s): states interpolated between stages, the wrench of the stage."""
+        if self.plan is None:
+            return None
+        tau = max(0.0, now - self.plan_time) / self.plan_ts
+        k = min(int(tau), self.horizon - 1)
+        frac = min(tau - k, 1.0)
+        x = (1.0 - frac) * self.plan.x[k] + frac * self.plan.x[k + 1]
+        u = self.plan.u[k]
+        acc = u[:3] / self.mass + np.array([0.0, 0.0, -GRAVITY])
+        return PlanSample(com=x[0:3], com_velocity=x[6:9], com_acceleration=acc,
+                          torso_rotation=pin.rpy.rpyToMatrix(x[3:6]), torso_angular_velocity=x[9:12], wrench=u.copy())
+
+
+def nominal_steps(first: np.ndarray, swing_side: str, yaw: float, velocity_heading, step_time: float,
+                  step_width: float) -> np.ndarray:
+    """The footstep regulariser's targets (2, 3): `first` (m, world, e.g. the capture-point step)
+    and the step after it, one commanded stride further and back across by the step width."""
+    sign = -1.0 if swing_side == "left" else 1.0  # the second step is taken by the other foot
+    second = np.array(first[:2], float) + heading_matrix(yaw) @ (np.asarray(velocity_heading, float) * step_time
+                                                                 + np.array([0.0, sign * step_width]))
+    return np.array([[first[0], first[1], 0.0], [second[0], second[1], 0.0]])
