@@ -68,6 +68,7 @@ class StateEstimator:
         self.P = np.eye(N_STATE)
         self.joint_velocity = np.zeros(model.n_joints)
         self.initialised = False
+        self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
 
     def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
         """Sole points relative to the base, in base axes: position (m), velocity (m/s) due to the
@@ -106,6 +107,8 @@ class StateEstimator:
         if not self.initialised:
             self.reset(packet)
         cfg = self.cfg
+        for side in SIDES:
+            self.stance_time[side] = self.stance_time[side] + dt if contact[side] else 0.0
         rot = quat_to_rotation(packet.imu_quat_xyzw)
         omega_body = np.asarray(packet.imu_angular_velocity, float)
         omega = rot @ omega_body
@@ -144,7 +147,9 @@ class StateEstimator:
             rows.append(h)
             values.append(rel_w)
             noise += [cfg.kinematics_std ** 2] * 3
-            if contact[side]:
+            # A foot that has just touched down may still slide or settle: only a settled stance
+            # foot measures the base velocity and the terrain height.
+            if contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time:
                 h = np.zeros((3, N_STATE))
                 h[:, 3:6] = -np.eye(3)
                 rows.append(h)

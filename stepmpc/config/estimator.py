@@ -18,6 +18,8 @@ class EstimatorConfig:
     swing_foot_std: float = field(metadata=check(gt=0.0, unit="m/sqrt(s)", doc="a swing sole moves freely"))
     kinematics_std: float = field(metadata=check(gt=0.0, unit="m", doc="leg kinematics, sole vs base"))
     velocity_std: float = field(metadata=check(gt=0.0, unit="m/s", doc="stance leg velocity measurement"))
+    touchdown_settle_time: float = field(metadata=check(ge=0.0, le=0.2, unit="s",
+                                                        doc="a new stance foot measures only after this"))
     foot_height_std: float = field(metadata=check(gt=0.0, unit="m", doc="stance sole on the terrain plane"))
 
     def validate(self) -> None:

@@ -31,7 +31,7 @@ class AdaptiveFrequency:
     c_k: float = field(metadata=check(ge=0.0, unit="1/s"))
     c_acc: float = field(metadata=check(ge=0.0, unit="s^3/m^2", doc="0 disables the push heuristic"))
     c_momentum: float = field(metadata=check(ge=0.0, unit="1/(s (N m s)^2)"))
-    k_min: float = field(metadata=check(gt=0.0, le=1.0))
+    k_min: float = field(metadata=check(gt=0.0, le=1.0, doc="K's range holds the nominal K = 1"))
     k_max: float = field(metadata=check(ge=1.0, le=3.0))
     rate_min: float = field(metadata=check(le=0.0, unit="1/s"))
     rate_max: float = field(metadata=check(ge=0.0, unit="1/s"))
@@ -63,6 +63,3 @@ class GaitConfig:
         if self.reactive_step_duration > self.stance_duration:
             raise ValueError(f"reactive_step_duration {self.reactive_step_duration} s must not exceed stance_duration "
                              f"{self.stance_duration} s")
-        af = self.adaptive_frequency
-        if af.k_min > af.k_max:
-            raise ValueError(f"adaptive_frequency.k_min {af.k_min} must not exceed k_max {af.k_max}")

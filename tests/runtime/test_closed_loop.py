@@ -21,6 +21,7 @@ def test_stands_with_the_torso_at_its_nominal_height(config, robot_model):
     assert np.abs(result.base[:, :2]).max() < 0.03  # and it stays where it stood
     assert result.controller.counters.qp_failures == 0
     assert result.controller.counters.touchdowns == 0  # no step needed
+    assert np.abs(result.est_com - result.com).max() < 0.01
 
 
 def test_walks_forward_at_the_commanded_half_metre_per_second(config):
@@ -28,6 +29,10 @@ def test_walks_forward_at_the_commanded_half_metre_per_second(config):
     assert result.fall is None, result.fall
     velocity = result.mean_velocity(4.0, 7.0)
     assert abs(velocity[0] - 0.5) < 0.05, velocity
+    assert abs(velocity[1]) < 0.05, velocity
+    # The estimator (encoders and IMU only) against the emulator's ground truth.
+    assert np.abs(result.est_com - result.com).max() < 0.05
+    assert np.sqrt(np.mean((result.est_com_velocity - result.com_velocity) ** 2)) < 0.05
     assert result.controller.counters.qp_failures < 0.01 * len(result.time)  # rare, and covered by the fallback
 
 

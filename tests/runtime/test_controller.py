@@ -1,0 +1,82 @@
+"""The Controller and the estimator without physics: packets of a robot standing still, faults."""
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from stepmpc.messages import DriveMode, SensorPacket, VelocityCommand
+from stepmpc.model import GRAVITY, SIDES
+from stepmpc.runtime.controller import Controller
+from stepmpc.runtime.estimator import StateEstimator
+
+
+def standing_packet(robot_model, seq: int, rng=None) -> SensorPacket:
+    """What the sensors of the robot standing still in its nominal stance read (optional noise)."""
+    q = robot_model.nominal_configuration
+    noise = (lambda n, s: rng.normal(0.0, s, n)) if rng is not None else (lambda n, s: np.zeros(n))
+    return SensorPacket(seq=seq, hw_time=seq * 0.002, drive_mode=int(DriveMode.ARMED),
+                        joint_position=q[7:] + noise(robot_model.n_joints, 5e-4),
+                        joint_velocity=noise(robot_model.n_joints, 0.02), imu_quat_xyzw=np.array([0, 0, 0, 1.0]),
+                        imu_angular_velocity=noise(3, 0.005),
+                        imu_linear_acceleration=np.array([0, 0, GRAVITY]) + noise(3, 0.05))
+
+
+def test_estimator_holds_a_robot_standing_still(robot_model, config):
+    estimator = StateEstimator(robot_model, config.estimator)
+    rng = np.random.default_rng(0)
+    truth = robot_model.com(robot_model.nominal_configuration)
+    for seq in range(1000):
+        state = estimator.update(standing_packet(robot_model, seq, rng), {s: True for s in SIDES}, 0.002)
+    np.testing.assert_allclose(state.com, truth, atol=5e-3)
+    assert np.linalg.norm(state.com_velocity) < 0.02
+    for side in SIDES:
+        np.testing.assert_allclose(state.sole[side], robot_model.foot_placement(robot_model.nominal_configuration,
+                                                                                side).translation, atol=5e-3)
+
+
+def test_a_stale_or_broken_packet_is_not_used(config, robot_model):
+    controller = Controller(config)
+    first = controller.step(standing_packet(robot_model, 1), VelocityCommand())
+    assert first.seq == 1
+    assert controller.step(standing_packet(robot_model, 1), VelocityCommand()) is first  # not newer
+    broken = standing_packet(robot_model, 2)
+    broken.joint_position[3] = np.nan
+    assert controller.step(broken, VelocityCommand()) is first
+    short = dataclasses.replace(standing_packet(robot_model, 3), imu_angular_velocity=np.zeros(2))
+    assert controller.step(short, VelocityCommand()) is first
+    assert controller.counters.rejected_packets == 3
+    assert controller.step(standing_packet(robot_model, 4), VelocityCommand()).seq == 4
+
+
+def test_a_failed_qp_sends_the_previous_torques_and_is_counted(config, robot_model, monkeypatch):
+    controller = Controller(config)
+    good = controller.step(standing_packet(robot_model, 1), VelocityCommand())
+    assert np.abs(good.tau_ff).max() > 1.0  # the standing robot needs torque
+    solve = controller.tsc.solve
+
+    def failing(q, v, ref):
+        result = solve(q, v, ref)
+        return dataclasses.replace(result, ok=False, status="maximum iterations reached", tau=np.zeros_like(result.tau))
+
+    monkeypatch.setattr(controller.tsc, "solve", failing)
+    fallback = controller.step(standing_packet(robot_model, 2), VelocityCommand())
+    np.testing.assert_array_equal(fallback.tau_ff, good.tau_ff)
+    assert fallback.seq == 2
+    assert controller.counters.qp_failures == 1
+
+
+def test_a_standing_robot_asked_to_walk_shifts_its_weight_first(config, robot_model):
+    controller = Controller(config)
+    controller.step(standing_packet(robot_model, 1), VelocityCommand())
+    centre = controller.stand_com.copy()
+    controller.step(standing_packet(robot_model, 2), VelocityCommand(forward=0.5))
+    assert controller.gait.mode == "stand"  # no foot lifted while the CoM is between the feet
+    right = controller.state.sole["right"]
+    assert abs(controller.stand_com[1] - right[1]) < abs(centre[1] - right[1])  # towards the right (stance) foot
+
+
+def test_unknown_strategy_is_refused(config):
+    with pytest.raises(ValueError, match="cp-sideways"):
+        Controller(config, "cp-sideways")

@@ -1,0 +1,122 @@
+"""Gait schedule, swing trajectory, capture-point stepping and adaptive frequency, without physics."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from stepmpc.model import GRAVITY
+from stepmpc.runtime.agf import AdaptiveGaitFrequency
+from stepmpc.runtime.gait import STAND, GaitScheduler
+from stepmpc.runtime.stepping import capture_point, capture_point_step, clamp_stride
+from stepmpc.runtime.swing import swing_target
+
+
+@pytest.fixture
+def gait_cfg(config):
+    return config.gait
+
+
+def test_walking_alternates_single_support_without_double_support(gait_cfg):
+    gait = GaitScheduler(gait_cfg)
+    assert gait.phase().mode == STAND and all(gait.phase().contact.values())
+    gait.start_walking("left", k=1.0)
+    stances, dt = [], 0.002
+    for _ in range(int(2.0 / dt)):
+        phase = gait.phase()
+        assert sum(phase.contact.values()) == 1  # always exactly one foot in stance
+        stances.append(phase.stance)
+        gait.advance(dt, 1.0, swing_height=0.05, want_stop=False)  # never lands early: late touchdowns
+    changes = [i for i in range(1, len(stances)) if stances[i] != stances[i - 1]]
+    assert stances[0] == "right"
+    durations = np.diff(changes) * dt
+    # Late touchdown: every step runs out its extension, then the feet swap anyway.
+    np.testing.assert_allclose(durations, gait_cfg.stance_duration + gait_cfg.late_touchdown_time, atol=2 * dt)
+
+
+def test_early_touchdown_ends_the_step_and_a_stop_request_comes_to_stand(gait_cfg):
+    gait = GaitScheduler(gait_cfg)
+    gait.start_walking("right", k=1.0)
+    duration = gait.phase().duration
+    t, dt = 0.0, 0.002
+    while not gait.advance(dt, 1.0, swing_height=0.0, want_stop=False):  # foot on the ground all the time
+        t += dt
+    assert abs(t - gait_cfg.early_touchdown_phase * duration) < 2 * dt  # not before the early phase
+    assert gait.phase().stance == "right"  # the feet swapped
+    while not gait.advance(dt, 1.0, swing_height=0.0, want_stop=True):
+        pass
+    assert gait.phase().mode == STAND
+
+
+def test_eta_marks_the_stages_holding_touchdowns(gait_cfg):
+    gait = GaitScheduler(dataclasses.replace(gait_cfg, stance_duration=0.3))
+    assert not gait.eta(10, 0.04).any()  # standing: no step
+    gait.start_walking("left", k=1.0)
+    gait.advance(0.1, 1.0, swing_height=0.05, want_stop=False)  # 0.2 s to the touchdown, then every 0.3 s
+    eta = gait.eta(10, 0.04)
+    assert eta.tolist() == [0, 0, 0, 0, 0, 1, 0, 0, 0, 0]  # 0.2 s -> stage 5; 0.5 s is beyond 0.4 s
+    eta = gait.eta(15, 0.04)
+    assert np.flatnonzero(eta).tolist() == [5, 13]  # 0.5 s lies in (0.48, 0.52]
+    assert gait.eta(10, 0.1).sum() == 2  # never more than two steps
+
+
+def test_swing_goes_from_lift_off_to_landing_clearing_the_height():
+    start, end = np.array([0.0, 0.1, 0.0]), np.array([0.3, 0.15, 0.0])
+    first = swing_target(start, end, 0.2, 0.0, 0.3, 0.07, 0.3)
+    np.testing.assert_allclose(first.position, start)
+    np.testing.assert_allclose(first.velocity, 0.0, atol=1e-12)
+    mid = swing_target(start, end, 0.2, 0.15, 0.3, 0.07, 0.3)
+    assert abs(mid.position[2] - 0.07) < 1e-12
+    last = swing_target(start, end, 0.2, 0.3 - 1e-9, 0.3, 0.07, 0.3)
+    np.testing.assert_allclose(last.position, end, atol=1e-6)
+    np.testing.assert_allclose(last.velocity, 0.0, atol=1e-5)
+    assert abs(math.atan2(last.rotation[1, 0], last.rotation[0, 0]) - 0.2) < 1e-12  # landing heading, level
+    late = swing_target(start, end, 0.2, 0.35, 0.3, 0.07, 0.3)
+    assert late.position[2] == pytest.approx(-0.3 * 0.05)  # keeps descending until contact
+    # Velocity is the derivative of position (finite differences).
+    t, h = 0.1, 1e-6
+    numeric = (swing_target(start, end, 0.2, t + h, 0.3, 0.07, 0.3).position
+               - swing_target(start, end, 0.2, t - h, 0.3, 0.07, 0.3).position) / (2 * h)
+    np.testing.assert_allclose(swing_target(start, end, 0.2, t, 0.3, 0.07, 0.3).velocity, numeric, rtol=1e-5)
+
+
+def test_capture_point_step_stops_a_lipm_in_one_step_when_unbounded():
+    height = 0.58
+    omega = math.sqrt(GRAVITY / height)
+    com, velocity = np.array([0.0, 0.0, height]), np.array([0.8, 0.0, 0.0])
+    stance = np.array([0.0, -0.1, 0.0])
+    target = capture_point_step(com, velocity, stance, "left", 0.0, 0.3, np.zeros(2), 0.0, 0.0, None)
+    np.testing.assert_allclose(target, capture_point(com, velocity, height))
+    assert target[0] == pytest.approx(0.8 / omega)
+    # Predicted to touchdown: the capture point diverges from the stance foot as exp(omega t).
+    later = capture_point_step(com, velocity, stance, "left", 0.1, 0.3, np.zeros(2), 0.0, 0.0, None)
+    np.testing.assert_allclose(later - stance[:2], (target - stance[:2]) * math.exp(omega * 0.1))
+
+
+def test_bounded_step_is_clamped_to_the_stride_limit(gait_cfg):
+    limit = gait_cfg.stride_limit
+    np.testing.assert_allclose(clamp_stride(np.array([0.9, 0.05]), "left", limit), [limit.forward, limit.lateral_min])
+    np.testing.assert_allclose(clamp_stride(np.array([-0.9, 0.9]), "right", limit), [-limit.forward, -limit.lateral_min])
+    np.testing.assert_allclose(clamp_stride(np.array([0.1, -0.9]), "right", limit), [0.1, -limit.lateral_max])
+    com, velocity = np.array([0.0, 0.0, 0.58]), np.array([3.0, 0.0, 0.0])  # a hard push
+    stance = np.array([0.0, -0.1, 0.0])
+    bounded = capture_point_step(com, velocity, stance, "left", 0.0, 0.3, np.zeros(2), 0.0, 0.25, limit)
+    assert bounded[0] == pytest.approx(limit.forward)
+
+
+def test_adaptive_gait_frequency_respects_rate_and_range(gait_cfg):
+    cfg = gait_cfg.adaptive_frequency
+    agf = AdaptiveGaitFrequency(cfg)
+    assert agf.update(0.01, np.zeros(3), np.zeros(3)) == 1.0  # at rest it stays nominal
+    k = agf.update(0.01, np.array([100.0, 0, 0]), np.zeros(3))  # a push: K rises at the bounded rate
+    assert k == pytest.approx(1.0 + cfg.rate_max * 0.01)
+    for _ in range(1000):
+        k = agf.update(0.01, np.array([100.0, 0, 0]), np.zeros(3))
+    assert k == cfg.k_max
+    for _ in range(1000):
+        k = agf.update(0.01, np.zeros(3), np.array([0.0, 0.0, 50.0]))  # large momentum: slower steps
+    assert k == cfg.k_min
+    for _ in range(2000):
+        k = agf.update(0.01, np.zeros(3), np.zeros(3))
+    assert abs(k - 1.0) < 1e-3  # and back to nominal
