@@ -13,13 +13,23 @@ from pathlib import Path
 from typing import Any
 
 from .loader import ConfigError, build_section, load_section as _load_file, read_toml, to_plain
+from .estimator import EstimatorConfig
+from .gait import GaitConfig
+from .hardware import HardwareConfig
+from .lmpc import LmpcConfig
 from .robot import RobotConfig
+from .tsc import TscConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 # section name -> (file name in the config directory, dataclass)
 SECTIONS: dict[str, tuple[str, type]] = {
     "robot": ("robot.toml", RobotConfig),
+    "hardware": ("hardware.toml", HardwareConfig),
+    "lmpc": ("lmpc.toml", LmpcConfig),
+    "tsc": ("tsc.toml", TscConfig),
+    "estimator": ("estimator.toml", EstimatorConfig),
+    "gait": ("gait.toml", GaitConfig),
 }
 
 
