@@ -157,8 +157,6 @@ class Emulator:
         """Enable the drives (the explicit re-arm after a watchdog trip); the watchdog restarts."""
         self.drive_mode = DriveMode.ARMED
         self.last_valid_tick = self.seq
-        self.active = None
-        self.pending.clear()
 
     def disarm(self) -> None:
         """No torque until the next `arm()`."""

@@ -16,6 +16,7 @@ from .config import ConfigError
 
 COMMAND_MODULES = [
     "stepmpc.commands",
+    "stepmpc.sim.cli",
 ]
 
 
@@ -30,6 +31,17 @@ def build_parser() -> argparse.ArgumentParser:
     for module_name in COMMAND_MODULES:
         importlib.import_module(module_name).register(subparsers)
     return parser
+
+
+def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The `bench` command group's subparsers, created by whichever module asks first, so that
+    several packages can each add `bench <name>` without conflicting."""
+    group = getattr(subparsers, "_stepmpc_bench", None)
+    if group is None:
+        bench = subparsers.add_parser("bench", help="benchmarks (not tests): timings as JSON")
+        group = bench.add_subparsers(dest="bench_command", metavar="BENCHMARK", required=True)
+        subparsers._stepmpc_bench = group
+    return group
 
 
 def main(argv: list[str] | None = None) -> int:

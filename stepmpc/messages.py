@@ -4,14 +4,31 @@ This module is the contract between the two processes: both import it, nothing e
 link. Units SI; frames x forward, y left, z up. Joint vectors have `N_JOINTS` entries in
 `RobotConfig.actuated_joint_names` order. The IMU frame is the torso (base link) frame.
 
-The wire format (fixed little-endian layout, schema version, robot id, sequence number,
-timestamp, payload) is implemented by `encode` / `decode` (see the emulator issue).
+Wire format (`encode` / `decode`): a 32-byte little-endian header, then the payload.
+
+    offset size  field
+    0      4     magic b"SMPC"
+    4      2     schema version (SCHEMA_VERSION), uint16
+    6      2     message kind (KINDS), uint16
+    8      2     robot id, uint16
+    10     2     reserved, zero
+    12     4     payload size in bytes, uint32
+    16     8     sequence number (the message's `seq`), int64
+    24     8     timestamp, s (the message's `hw_time`, or 0.0), float64
+    32     ...   payload: the message's other fields in declaration order, packed without
+                 padding; int fields int64, float fields and arrays float64 (row-major), bools uint8
+
+`decode` refuses with a `MessageError` (a ValueError naming what is wrong) a wrong magic,
+version, kind, robot id or size, and any NaN or infinity; it never returns a partial message.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -133,3 +150,102 @@ class EmulatorStatus:
     last_command_seq: int = -1
     fallen: bool = False
     fall_time: float = -1.0  # s, -1 while standing
+
+
+# ---------------------------------------------------------------------------- wire codec
+SCHEMA_VERSION = 1
+MAGIC = b"SMPC"
+HEADER = struct.Struct("<4sHHHHIqd")
+# Message kind numbers on the wire; never renumber (add new kinds at the end).
+KINDS: dict[type, int] = {SensorPacket: 1, JointCommand: 2, VelocityCommand: 3, GroundTruth: 4,
+                          OracleState: 5, ArmRequest: 6, EmulatorStatus: 7}
+_HEADER_FIELDS = ("seq", "hw_time")
+
+
+class MessageError(ValueError):
+    """A packet was refused. `reason` is one of: magic, version, kind, robot_id, size, non_finite."""
+
+    def __init__(self, reason: str, detail: str):
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}")
+
+
+def _payload_dtype(cls: type) -> np.dtype:
+    """The payload layout of a message class, derived from its fields' defaults."""
+    default = cls()
+    fields = []
+    for f in dataclasses.fields(cls):
+        if f.name in _HEADER_FIELDS:
+            continue
+        value = getattr(default, f.name)
+        if isinstance(value, np.ndarray):
+            fields.append((f.name, "<f8", value.shape))
+        elif isinstance(value, bool):
+            fields.append((f.name, "u1"))
+        elif isinstance(value, int):
+            fields.append((f.name, "<i8"))
+        else:
+            fields.append((f.name, "<f8"))
+    return np.dtype(fields)
+
+
+_DTYPES = {cls: _payload_dtype(cls) for cls in KINDS}
+_BY_NUMBER = {number: cls for cls, number in KINDS.items()}
+
+
+def wire_size(cls: type) -> int:
+    """Bytes on the wire for one message of class `cls`."""
+    return HEADER.size + _DTYPES[cls].itemsize
+
+
+def encode(msg: Any, robot_id: int = 0) -> bytes:
+    """The wire bytes of a message (one of the classes in KINDS)."""
+    cls = type(msg)
+    dtype = _DTYPES[cls]
+    payload = np.zeros((), dtype)
+    for name in dtype.names:
+        payload[name] = getattr(msg, name)
+    header = HEADER.pack(MAGIC, SCHEMA_VERSION, KINDS[cls], robot_id, 0, dtype.itemsize, int(msg.seq),
+                         float(getattr(msg, "hw_time", 0.0)))
+    return header + payload.tobytes()
+
+
+def decode(kind: type, data: bytes, robot_id: int | None = None) -> Any:
+    """A message of class `kind` from wire bytes; `robot_id`, if given, must match.
+    Raises MessageError saying what is wrong."""
+    data = bytes(data)
+    if len(data) < HEADER.size:
+        raise MessageError("size", f"{len(data)} bytes is shorter than the {HEADER.size}-byte header")
+    magic, version, number, rid, _, size, seq, stamp = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise MessageError("magic", f"expected {MAGIC!r}, got {magic!r}")
+    if version != SCHEMA_VERSION:
+        raise MessageError("version", f"schema version {version}, this build speaks {SCHEMA_VERSION}")
+    if number != KINDS[kind]:
+        name = _BY_NUMBER[number].__name__ if number in _BY_NUMBER else f"unknown kind {number}"
+        raise MessageError("kind", f"expected {kind.__name__}, got {name}")
+    if robot_id is not None and rid != robot_id:
+        raise MessageError("robot_id", f"packet for robot {rid}, this is robot {robot_id}")
+    dtype = _DTYPES[kind]
+    if size != dtype.itemsize or len(data) != HEADER.size + dtype.itemsize:
+        raise MessageError("size", f"{kind.__name__} payload must be {dtype.itemsize} bytes "
+                                   f"(header says {size}, packet carries {len(data) - HEADER.size})")
+    if not np.isfinite(stamp):
+        raise MessageError("non_finite", f"timestamp is {stamp}")
+    payload = np.frombuffer(data, dtype, count=1, offset=HEADER.size)[0]
+    values: dict[str, Any] = {"seq": int(seq)}
+    if "hw_time" in {f.name for f in dataclasses.fields(kind)}:
+        values["hw_time"] = float(stamp)
+    for name in dtype.names:
+        value, base = payload[name], dtype[name].base
+        if base.kind == "f" and not np.all(np.isfinite(value)):
+            raise MessageError("non_finite", f"{kind.__name__}.{name} contains NaN or infinity")
+        if dtype[name].shape:
+            values[name] = np.array(value, dtype=float)
+        elif base.kind == "u":
+            values[name] = bool(value)
+        elif base.kind == "i":
+            values[name] = int(value)
+        else:
+            values[name] = float(value)
+    return kind(**values)

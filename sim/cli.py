@@ -1,0 +1,108 @@
+"""Commands `stepmpc sim`, `stepmpc router`, `stepmpc bench link` and `stepmpc rotor-inertia`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from stepmpc.cli import bench_subparsers, print_json
+from stepmpc.config import ConfigError, load_config
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    sim = subparsers.add_parser("sim", help="run the hardware emulator on the Zenoh link")
+    sim.add_argument("--scenario", required=True, metavar="NAME",
+                     help="config/scenarios/NAME.toml, or a path to a scenario TOML")
+    sim.add_argument("--gui", action="store_true", help="open a PyBullet window")
+    sim.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
+    sim.add_argument("--log", metavar="PATH", default=None, help="session log (.npz; default: none)")
+    sim.add_argument("--oracle", action="store_true", help="also publish the base state with Gaussian noise")
+    sim.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
+                     help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: [link] listen)")
+    sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
+    sim.set_defaults(func=run_sim)
+
+    router = subparsers.add_parser("router", help="run a Zenoh router for setups of several machines")
+    router.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
+                        help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
+    router.set_defaults(func=run_router)
+
+    link = bench_subparsers(subparsers).add_parser(
+        "link", help="Zenoh round trip vs a plain TCP socket, physics steps/s, lockstep real-time factor")
+    link.add_argument("--json", action="store_true", help="print one JSON object (the only output form)")
+    link.add_argument("--samples", type=int, default=2000, help="round trips per transport (>= 100)")
+    link.add_argument("--seconds", type=float, default=4.0, help="simulated seconds of the lockstep run")
+    link.set_defaults(func=run_bench_link)
+
+    rotor = subparsers.add_parser("rotor-inertia", help="measured effect of each emulator rotor-inertia mode")
+    rotor.add_argument("--json", action="store_true", help="print one JSON object")
+    rotor.set_defaults(func=run_rotor)
+
+
+def run_sim(args) -> int:
+    from stepmpc.config.scenario import load_scenario
+
+    from .emulator import Emulator
+    from .node import EmulatorNode
+
+    config = load_config(args.config)
+    scenario = load_scenario(args.scenario, args.config)
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
+    node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,
+                        oracle=args.oracle, listen=args.listen)
+    try:
+        print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
+              f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
+              f"waiting for an arm request on {node.keys.arm}", flush=True)
+        outcome = node.run(args.duration)
+        if args.log:
+            node.recorder.write(args.log)
+    finally:
+        node.close()
+    outcome["state_source"] = "oracle" if args.oracle else "sensors"
+    outcome["log"] = args.log
+    print(json.dumps(outcome), flush=True)
+    return 0 if outcome["end"] != "no arm request" else 1
+
+
+def run_router(args) -> int:
+    from stepmpc.link import open_session
+
+    listen = args.listen or ["tcp/127.0.0.1:7447"]
+    session = open_session("router", listen, ())
+    print(f"stepmpc router: listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    finally:
+        session.close()
+
+
+def run_bench_link(args) -> int:
+    from .bench import run
+
+    if args.samples < 100:
+        print("stepmpc bench link: --samples must be >= 100", file=sys.stderr)
+        return 2
+    print_json(run(load_config(args.config), args.samples, args.seconds))
+    return 0
+
+
+def run_rotor(args) -> int:
+    from .rotor import rotor_inertia_effect
+
+    result = rotor_inertia_effect(load_config(args.config).robot)
+    if args.json:
+        print_json(result)
+        return 0
+    print("joint acceleration per unit torque step, PyBullet / Pinocchio with armature (1 = exact), "
+          "nominal stance, floating base")
+    print(f"  {'joint':<22}" + "".join(f"{m:>11}" for m in result["modes"]))
+    for i, name in enumerate(result["joints"]):
+        print(f"  {name:<22}" + "".join(f"{v['ratio'][i]:11.2f}" for v in result["modes"].values()))
+    print(f"  {'worst factor':<22}" + "".join(f"{v['worst_factor']:11.2f}" for v in result["modes"].values()))
+    return 0

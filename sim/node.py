@@ -1,0 +1,222 @@
+"""The emulator as a separate process on the Zenoh link (`stepmpc sim`).
+
+Each hardware tick the node publishes, in this order: the velocity command of the scenario
+(cmd/velocity), the oracle state (oracle mode only, hw/oracle), the status (hw/status), the
+sensor packet (hw/sensor) and the ground truth (tools/ground_truth). Joint commands (hw/command) and
+arm requests (hw/arm) arrive in Zenoh's threads, are decoded there and queued; anything
+malformed is refused, counted and logged, never applied.
+
+Until the first arm request the robot is held at tick 0 (as on a gantry) and packet 0 is
+re-published every 50 ms so a late subscriber still gets it. Then:
+
+- lockstep: tick n is simulated once a command with seq >= n has arrived, or after
+  `lockstep_timeout` (counted as a deadline miss); while waiting, packet n is re-published every
+  50 ms. A run is deterministic for a given seed.
+- realtime: tick n is simulated at wall time n / tick_rate after arming; a tick without a fresh
+  command is a deadline miss and the previous command is held.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+
+from stepmpc.link import Publisher, hardware_session, keys, subscribe
+from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
+                              MessageError, decode)
+
+from .emulator import Emulator
+from .log import SessionRecorder
+
+REPUBLISH_PERIOD = 0.05  # s, re-publication of the pending sensor packet while waiting
+ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before giving up
+
+
+@dataclass
+class Counters:
+    rejected: int = 0
+    deadline_misses: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class EmulatorNode:
+    """An `Emulator` behind the Zenoh link. `listen` overrides the [link] endpoints."""
+
+    def __init__(self, emulator: Emulator, lockstep: bool = True, oracle: bool = False,
+                 listen: list[str] | None = None):
+        self.emulator = emulator
+        self.lockstep = lockstep
+        self.oracle = oracle
+        link = emulator.hw.link
+        self.robot_id = link.robot_id
+        self.keys = keys(self.robot_id)
+        self.inbox: queue.Queue = queue.Queue()
+        self.counters = Counters()
+        self.recorder = SessionRecorder({
+            "scenario": emulator.scenario.name, "seed": emulator.seed,
+            "timing": "lockstep" if lockstep else "realtime", "state_source": "oracle" if oracle else "sensors",
+            "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
+            "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,
+            "rotor_inertia": emulator.hw.rotor_inertia})
+        self.session = hardware_session(link, listen)
+        self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
+                    for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
+        self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
+                     subscribe(self.session, self.keys.arm, lambda data: self._on_bytes(ArmRequest, data))]
+
+    # -------------------------------------------------------------- inbound (Zenoh threads)
+    def _on_bytes(self, kind: type, data: bytes) -> None:
+        try:
+            msg = decode(kind, data, self.robot_id)
+        except MessageError as err:
+            self.inbox.put(("fault", err.reason, str(err)))
+        except Exception as err:  # nothing malformed may take the node down
+            self.inbox.put(("fault", "decode", f"{type(err).__name__}: {err}"))
+        else:
+            self.inbox.put(("msg", msg))
+
+    def _drain(self, block_until: float | None = None) -> list[JointCommand]:
+        """Handle queued inbound items; with `block_until` (perf_counter s), wait for the first
+        one up to then. Returns the joint commands, in arrival order."""
+        commands = []
+        while True:
+            try:
+                if block_until is None:
+                    item = self.inbox.get_nowait()
+                else:
+                    item = self.inbox.get(timeout=max(0.0, block_until - time.perf_counter()))
+                    block_until = None
+            except queue.Empty:
+                return commands
+            em = self.emulator
+            if item[0] == "fault":
+                with self.counters.lock:
+                    self.counters.rejected += 1
+                self.recorder.fault(em.seq, item[1], item[2])
+            elif isinstance(item[1], ArmRequest):
+                if item[1].action == ArmAction.ARM:
+                    em.arm()
+                    self.recorder.event(em.seq, em.time, "armed")
+                else:
+                    em.disarm()
+                    self.recorder.event(em.seq, em.time, "disarmed")
+            else:
+                commands.append(item[1])
+
+    # -------------------------------------------------------------- outbound
+    def _status(self) -> EmulatorStatus:
+        em = self.emulator
+        return EmulatorStatus(seq=em.seq, hw_time=em.time, drive_mode=int(em.drive_mode),
+                              watchdog_trips=em.watchdog_trips, deadline_misses=self.counters.deadline_misses,
+                              rejected_messages=self.counters.rejected,
+                              last_command_seq=getattr(em, "applied_seq", -1), fallen=em.fallen,
+                              fall_time=em.fall.time if em.fall else -1.0)
+
+    def _publish_tick(self, packet) -> None:
+        """Publish and log everything of the current tick."""
+        em, rec = self.emulator, self.recorder
+        velocity = em.velocity_command()
+        self.pub["velocity"].put(velocity)
+        rec.record("velocity", velocity)
+        if self.oracle:
+            oracle = em.oracle_state()
+            self.pub["oracle"].put(oracle)
+            rec.record("oracle", oracle)
+        status = self._status()
+        self.pub["status"].put(status)
+        rec.record("status", status)
+        self.pub["sensor"].put(packet)
+        rec.record("sensor", packet)
+        truth = em.ground_truth()
+        self.pub["ground_truth"].put(truth)
+        rec.record("truth", truth)
+
+    # -------------------------------------------------------------- main loop
+    def _wait_for_arm(self, packet) -> bool:
+        deadline = time.perf_counter() + ARM_WAIT
+        pending: list[JointCommand] = []
+        while self.emulator.drive_mode != DriveMode.ARMED:
+            if time.perf_counter() > deadline:
+                return False
+            self.pub["sensor"].put(packet)
+            pending += self._drain(block_until=time.perf_counter() + REPUBLISH_PERIOD)
+        self._pending = pending
+        return True
+
+    def _receive(self, commands: list[JointCommand]) -> bool:
+        """Hand commands to the drivers; True if one answers the current tick."""
+        em = self.emulator
+        fresh = False
+        for command in commands:
+            if em.receive(command):
+                self.recorder.record("command", command, arrival_tick=em.seq)
+                fresh = fresh or command.seq >= em.seq
+        return fresh
+
+    def run(self, duration: float | None = None) -> dict:
+        """Run the scenario (or `duration` s) and return the outcome (also in the log's meta)."""
+        em = self.emulator
+        duration = em.scenario.duration if duration is None else duration
+        n_ticks = int(round(duration * em.hw.tick_rate))
+        packet = em.reset()
+        self._publish_tick(packet)
+        if not self._wait_for_arm(packet):
+            return self._finish("no arm request")
+        trips = 0
+        fresh = self._receive(self._pending)
+        period = em.hw.tick_period
+        start = time.perf_counter()
+        pushes = {p.start: p for p in em.scenario.pushes}
+        end = "duration"
+        while em.seq < n_ticks:
+            if self.lockstep:
+                fresh = self._receive(self._drain()) or fresh
+                next_republish = time.perf_counter() + REPUBLISH_PERIOD
+                give_up = time.perf_counter() + em.hw.lockstep_timeout
+                while not fresh and time.perf_counter() < give_up:
+                    fresh = self._receive(self._drain(block_until=min(next_republish, give_up)))
+                    if not fresh and time.perf_counter() >= next_republish:
+                        self.pub["sensor"].put(packet)
+                        next_republish += REPUBLISH_PERIOD
+            else:
+                delay = start + (em.seq + 1) * period - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                fresh = self._receive(self._drain()) or fresh
+            if not fresh and em.drive_mode == DriveMode.ARMED:
+                with self.counters.lock:
+                    self.counters.deadline_misses += 1
+            for t0, push in pushes.items():
+                if abs(em.time - t0) < 0.5 * period:
+                    self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
+            packet = em.tick()
+            fresh = False
+            if em.watchdog_trips > trips:
+                trips = em.watchdog_trips
+                self.recorder.event(em.seq, em.time, "watchdog: no valid command, drives in damping")
+            self._publish_tick(packet)
+            if em.fallen:
+                self.recorder.event(em.seq, em.time, f"fall: {em.fall.reason}")
+                end = "fall"
+                break
+        return self._finish(end)
+
+    def _finish(self, end: str) -> dict:
+        em = self.emulator
+        outcome = {"end": end, "ticks": em.seq, "time": em.time, "fallen": em.fallen,
+                   "fall_time": em.fall.time if em.fall else None, "fall_reason": em.fall.reason if em.fall else None,
+                   "watchdog_trips": em.watchdog_trips, "deadline_misses": self.counters.deadline_misses,
+                   "rejected_messages": self.counters.rejected}
+        self.recorder.event(em.seq, em.time, f"end: {end}")
+        self.recorder.meta["outcome"] = outcome
+        return outcome
+
+    def close(self) -> None:
+        for sub in self.subs:
+            sub.undeclare()
+        for pub in self.pub.values():
+            pub.undeclare()
+        self.session.close()
+        self.emulator.close()

@@ -1,0 +1,181 @@
+"""The Zenoh link between the runtime and the hardware (robot or emulator).
+
+Both processes open a session with `open_session` and exchange `stepmpc.messages` wire bytes on
+the key expressions below (`keys(robot_id)`). The default session is a loopback-only peer:
+multicast and gossip scouting off, explicit tcp endpoints on 127.0.0.1, so nothing reaches the
+network; endpoints come from `config/hardware.toml` [link].
+
+Key expressions (ROBOT is the robot id of [link]):
+
+    stepmpc/ROBOT/hw/sensor        hardware -> runtime   SensorPacket, one per hardware tick
+    stepmpc/ROBOT/hw/command       runtime -> hardware   JointCommand
+    stepmpc/ROBOT/hw/arm           runtime -> hardware   ArmRequest (arm, re-arm after a trip, disarm)
+    stepmpc/ROBOT/hw/status        hardware -> all       EmulatorStatus, every tick
+    stepmpc/ROBOT/hw/oracle        hardware -> runtime   OracleState (only in oracle mode)
+    stepmpc/ROBOT/cmd/velocity     scenario -> runtime   VelocityCommand
+    stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth: for tools and visualisation
+                                                         only; a controller must never subscribe
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import zenoh
+
+
+@dataclass(frozen=True)
+class Keys:
+    sensor: str
+    command: str
+    arm: str
+    status: str
+    oracle: str
+    velocity: str
+    ground_truth: str
+
+
+def keys(robot_id: int) -> Keys:
+    """The key expressions of one robot."""
+    prefix = f"stepmpc/{robot_id}"
+    return Keys(sensor=f"{prefix}/hw/sensor", command=f"{prefix}/hw/command", arm=f"{prefix}/hw/arm",
+                status=f"{prefix}/hw/status", oracle=f"{prefix}/hw/oracle", velocity=f"{prefix}/cmd/velocity",
+                ground_truth=f"{prefix}/tools/ground_truth")
+
+
+def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
+    """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447")."""
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    return config
+
+
+def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Session:
+    """Open a Zenoh session (see `session_config`)."""
+    return zenoh.open(session_config(mode, listen, connect))
+
+
+def hardware_session(link, listen: Sequence[str] | None = None) -> zenoh.Session:
+    """The hardware side's session from a [link] config: listens (override with `listen`)."""
+    return open_session(link.mode, link.listen if listen is None else listen, ())
+
+
+def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
+    """The runtime side's session from a [link] config: connects (override with `connect`)."""
+    return open_session(link.mode, (), link.connect if connect is None else connect)
+
+
+class Publisher:
+    """Publishes messages of one kind on one key, encoded for one robot."""
+
+    def __init__(self, session: zenoh.Session, key: str, robot_id: int):
+        from .messages import encode
+
+        self._encode = encode
+        self.robot_id = robot_id
+        self._publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                                    express=True)
+
+    def put(self, msg) -> None:
+        self._publisher.put(self._encode(msg, self.robot_id))
+
+    def put_bytes(self, data: bytes) -> None:
+        """Raw bytes (tests use this to send malformed packets)."""
+        self._publisher.put(data)
+
+    def undeclare(self) -> None:
+        self._publisher.undeclare()
+
+
+def subscribe(session: zenoh.Session, key: str, on_bytes: Callable[[bytes], None]) -> zenoh.Subscriber:
+    """Call `on_bytes(payload)` (in Zenoh's thread) for every sample on `key`."""
+    return session.declare_subscriber(key, lambda sample: on_bytes(sample.payload.to_bytes()))
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A tcp endpoint on a port that is free now (tests: one per run, so parallel runs never collide)."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind((host, 0))
+        return f"tcp/{host}:{sock.getsockname()[1]}"
+
+
+class HardwareClient:
+    """The runtime's end of the link: arm/disarm, send joint commands, wait for sensor packets.
+    `tools=True` also subscribes to the ground truth (tools and tests only, never a controller)."""
+
+    def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False):
+        import queue
+        import threading
+
+        from .messages import (ArmRequest, EmulatorStatus, GroundTruth, OracleState, SensorPacket, VelocityCommand,
+                               decode)
+
+        self.robot_id = link.robot_id
+        self.keys = keys(self.robot_id)
+        self.session = runtime_session(link, connect)
+        self._decode = decode
+        self._arm_seq = 0
+        self._ArmRequest = ArmRequest
+        self.packets: "queue.Queue" = queue.Queue()
+        self.latest: dict[str, object] = {}
+        self._lock = threading.Lock()
+        self.last_seq = -1
+        self.command = Publisher(self.session, self.keys.command, self.robot_id)
+        self.arm_pub = Publisher(self.session, self.keys.arm, self.robot_id)
+        self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self.packets.put(d))]
+        watched = [("status", EmulatorStatus), ("velocity", VelocityCommand), ("oracle", OracleState)]
+        if tools:
+            watched.append(("ground_truth", GroundTruth))
+        for name, kind in watched:
+            self._subs.append(subscribe(self.session, getattr(self.keys, name),
+                                        lambda d, name=name, kind=kind: self._keep(name, kind, d)))
+        self._SensorPacket = SensorPacket
+
+    def _keep(self, name: str, kind: type, data: bytes) -> None:
+        msg = self._decode(kind, data, self.robot_id)
+        with self._lock:
+            self.latest[name] = msg
+
+    def get(self, name: str):
+        """The newest status / velocity / oracle / ground_truth message received (or None)."""
+        with self._lock:
+            return self.latest.get(name)
+
+    def next_packet(self, timeout: float = 5.0):
+        """The next sensor packet newer than the last one returned; TimeoutError if none comes."""
+        import queue
+        import time
+
+        deadline = time.perf_counter() + timeout
+        while True:
+            try:
+                data = self.packets.get(timeout=max(0.0, deadline - time.perf_counter()))
+            except queue.Empty:
+                raise TimeoutError(f"no sensor packet on {self.keys.sensor} within {timeout} s") from None
+            packet = self._decode(self._SensorPacket, data, self.robot_id)
+            if packet.seq > self.last_seq:
+                self.last_seq = packet.seq
+                return packet
+
+    def arm(self, action: int = 1) -> None:
+        """Arm (or re-arm after a watchdog trip); action 0 disarms."""
+        self._arm_seq += 1
+        self.arm_pub.put(self._ArmRequest(seq=self._arm_seq, action=action))
+
+    def send(self, command) -> None:
+        self.command.put(command)
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self.command.undeclare()
+        self.arm_pub.undeclare()
+        self.session.close()

@@ -1,0 +1,80 @@
+"""Helpers of the emulator tests: a private copy of the configuration with edited hardware
+values, the emulator as a second process (`stepmpc sim`) on a free loopback port, and a
+joint-space PD stander as the controller."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stepmpc.config import REPO_ROOT, load_config
+from stepmpc.link import HardwareClient, free_tcp_endpoint
+from stepmpc.messages import JointCommand
+
+STAND_KP = 600.0  # N m / rad, every joint
+STAND_KD = 10.0  # N m s / rad
+
+
+def edited_config_dir(tmp_path: Path, **hardware: object) -> Path:
+    """A copy of config/ in tmp_path with top-level hardware.toml keys replaced."""
+    target = tmp_path / "config"
+    shutil.copytree(REPO_ROOT / "config", target)
+    path = target / "hardware.toml"
+    text = path.read_text()
+    for key, value in hardware.items():
+        text, count = re.subn(rf"^{key} = .*$", f"{key} = {json.dumps(value)}", text, flags=re.M)
+        assert count == 1, key
+    path.write_text(text)
+    return target
+
+
+def stand_command(config, packet) -> JointCommand:
+    """Joint-space PD to the nominal stance, answering `packet`."""
+    n = len(packet.joint_position)
+    return JointCommand(seq=packet.seq, q_des=config.robot.nominal_joint_vector(), kp=np.full(n, STAND_KP),
+                        kd=np.full(n, STAND_KD))
+
+
+class SimProcess:
+    """`stepmpc sim` in a subprocess and a HardwareClient connected to it."""
+
+    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True):
+        self.endpoint = free_tcp_endpoint()
+        self.config = load_config(config_dir)
+        cmd = [sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
+               "--listen", self.endpoint, *args]
+        self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.client = HardwareClient(self.config.hardware.link, connect=[self.endpoint], tools=tools)
+
+    def finish(self, timeout: float = 60.0) -> dict:
+        """Wait for the emulator to end; its outcome (the last stdout line, JSON)."""
+        out, err = self.process.communicate(timeout=timeout)
+        assert self.process.returncode == 0, err
+        return json.loads(out.strip().splitlines()[-1])
+
+    def close(self) -> None:
+        self.client.close()
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.communicate()
+
+
+@pytest.fixture
+def sim_process():
+    started = []
+
+    def start(config_dir, scenario, *args, **kwargs):
+        sim = SimProcess(config_dir, scenario, *args, **kwargs)
+        started.append(sim)
+        return sim
+
+    yield start
+    for sim in started:
+        sim.close()

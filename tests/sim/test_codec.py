@@ -1,0 +1,44 @@
+"""The wire codec: round trip, and every kind of malformed packet refused with its reason."""
+
+import numpy as np
+import pytest
+
+from stepmpc.messages import (HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket, decode,
+                              encode, wire_size)
+
+
+def test_every_message_round_trips():
+    for kind in KINDS:
+        data = encode(kind(), robot_id=7)
+        assert len(data) == wire_size(kind)
+        assert isinstance(decode(kind, data, robot_id=7), kind)
+
+
+def test_sensor_packet_fields_survive():
+    packet = SensorPacket(seq=12, hw_time=0.024, drive_mode=1, last_command_seq=10,
+                          joint_position=np.linspace(-1, 1, 18), imu_quat_xyzw=np.array([0.1, 0.2, 0.3, 0.9]))
+    back = decode(SensorPacket, encode(packet, 1), 1)
+    assert (back.seq, back.hw_time, back.drive_mode, back.last_command_seq) == (12, 0.024, 1, 10)
+    assert np.array_equal(back.joint_position, packet.joint_position)
+    assert np.array_equal(back.imu_quat_xyzw, packet.imu_quat_xyzw)
+
+
+def _reason(kind, data, robot_id=None):
+    with pytest.raises(MessageError) as err:
+        decode(kind, data, robot_id)
+    return err.value.reason
+
+
+def test_malformed_packets_are_refused_with_their_reason():
+    good = encode(JointCommand(seq=3), robot_id=1)
+    wrong_version = good[:4] + (SCHEMA_VERSION + 1).to_bytes(2, "little") + good[6:]
+    nan = bytearray(good)
+    nan[HEADER.size:HEADER.size + 8] = np.float64(np.nan).tobytes()  # tau_ff[0]
+    assert _reason(JointCommand, wrong_version) == "version"
+    assert _reason(JointCommand, good[:-8]) == "size"
+    assert _reason(JointCommand, good[:10]) == "size"
+    assert _reason(JointCommand, bytes(nan)) == "non_finite"
+    assert _reason(JointCommand, b"XXXX" + good[4:]) == "magic"
+    assert _reason(JointCommand, good, robot_id=2) == "robot_id"
+    assert _reason(SensorPacket, good) == "kind"
+    assert issubclass(MessageError, ValueError)

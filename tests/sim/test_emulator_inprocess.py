@@ -1,0 +1,121 @@
+"""Emulator physics and sensors, in-process: pushes deliver their impulse, sensor noise has the
+configured statistics, actuator limits saturate."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stepmpc.config import Config
+from stepmpc.config.scenario import InitialState, Push, load_scenario
+from stepmpc.messages import DriveMode, JointCommand
+from stepmpc.sim.emulator import Emulator
+
+
+def _with_hardware(config, **changes):
+    hw = config.hardware
+    nested = {k: v for k, v in changes.items() if isinstance(v, dict)}
+    flat = {k: v for k, v in changes.items() if not isinstance(v, dict)}
+    for section, values in nested.items():
+        flat[section] = dataclasses.replace(getattr(hw, section), **values)
+    return Config({**config.sections, "hardware": dataclasses.replace(hw, **flat)})
+
+
+def test_push_delivers_force_times_duration(config):
+    # In the air (no contact), so that the push is the only horizontal force on the robot.
+    push = Push(start=0.1, duration=0.2, force=(140.0, -30.0, 0.0), link="torso", point=(0.023, 0.0, 0.255))
+    scenario = dataclasses.replace(load_scenario("stand"), initial=InitialState(height_offset=1.0), pushes=(push,))
+    em = Emulator(config, scenario, seed=0)
+    try:
+        em.reset()
+        mass = em.model.total_mass
+        momentum = [mass * em.ground_truth().com_velocity]
+        pushing = []
+        while em.time < 0.35:
+            em.tick()
+            truth = em.ground_truth()
+            momentum.append(mass * truth.com_velocity)
+            pushing.append(truth.push_force[0])
+        assert em.ground_truth().contact.sum() == 0
+    finally:
+        em.close()
+    impulse = momentum[-1] - momentum[0]
+    assert impulse[0] == pytest.approx(140.0 * 0.2, rel=0.02)
+    assert impulse[1] == pytest.approx(-30.0 * 0.2, rel=0.02)
+    assert max(pushing) == 140.0 and pushing[-1] == 0.0
+
+
+def test_sensor_noise_matches_configured_std(config):
+    cfg = _with_hardware(config, encoder={"position_resolution": 0.0})
+    hw = cfg.hardware
+    em = Emulator(cfg, "stand", seed=5)
+    try:
+        em.reset()
+        truth = em.ground_truth()
+        rot = em.body.base_pose()[1]
+        samples = [em.sensor_packet() for _ in range(600)]  # 600 x 18 joints > 10k encoder samples
+        q_err = np.array([p.joint_position for p in samples]) - truth.joint_position
+        qd_err = np.array([p.joint_velocity for p in samples]) - truth.joint_velocity
+        gyro_err = np.array([p.imu_angular_velocity for p in samples]) - rot.T @ truth.base_angular_velocity
+        more = [em.sensor_packet() for _ in range(3400)]  # 4000 x 3 axes > 10k IMU samples
+        gyro_err = np.vstack([gyro_err, np.array([p.imu_angular_velocity for p in more])
+                              - rot.T @ truth.base_angular_velocity])
+        specific_force = rot.T @ (em.base_acceleration + np.array([0.0, 0.0, 9.81]))
+        accel_err = np.array([p.imu_linear_acceleration for p in samples + more]) - specific_force
+        # The bias random walk: increments over 3400 ticks (10k samples over 3 axes).
+        biases = []
+        for _ in range(3400):
+            em.tick()
+            biases.append(em.ground_truth().imu_gyro_bias)
+    finally:
+        em.close()
+    assert np.std(q_err) == pytest.approx(hw.encoder.position_std, rel=0.1)
+    assert np.std(qd_err) == pytest.approx(hw.encoder.velocity_std, rel=0.1)
+    assert np.std(gyro_err) == pytest.approx(hw.imu.gyro_std, rel=0.1)
+    assert np.std(accel_err) == pytest.approx(hw.imu.accel_std, rel=0.1)
+    steps = np.diff(np.array(biases), axis=0)
+    assert np.std(steps) == pytest.approx(hw.imu.gyro_bias_walk * np.sqrt(hw.tick_period), rel=0.1)
+
+
+def test_encoder_quantisation(config):
+    em = Emulator(config, "stand", seed=1)
+    try:
+        em.reset()
+        q = np.array([em.sensor_packet().joint_position for _ in range(50)])
+    finally:
+        em.close()
+    steps = q / config.hardware.encoder.position_resolution
+    assert np.max(np.abs(steps - np.round(steps))) < 1e-6
+
+
+def test_torque_saturates_at_the_actuator_limit(config):
+    em = Emulator(config, "stand", seed=0)
+    try:
+        packet = em.reset()
+        em.arm()
+        limit = np.array([j.effort_limit for j in config.robot.actuated_joints])
+        tau = np.where(np.arange(18) % 2 == 0, 10.0, -10.0) * limit
+        packet = em.tick(JointCommand(seq=packet.seq, tau_ff=tau))
+        packet = em.tick(JointCommand(seq=packet.seq, tau_ff=tau))
+    finally:
+        em.close()
+    assert packet.drive_mode == DriveMode.ARMED
+    assert np.array_equal(np.abs(packet.joint_torque), limit)
+    assert np.array_equal(np.sign(packet.joint_torque), np.sign(tau))
+
+
+def test_in_process_watchdog_and_rearm(config):
+    em = Emulator(config, "stand", seed=0)
+    try:
+        packet = em.reset()
+        em.arm()
+        for _ in range(5):
+            packet = em.tick(JointCommand(seq=packet.seq))
+        timeout_ticks = round(config.hardware.watchdog_timeout * config.hardware.tick_rate)
+        modes = [em.tick(None).drive_mode for _ in range(timeout_ticks + 3)]
+        assert modes[timeout_ticks - 1] == DriveMode.ARMED and modes[-1] == DriveMode.DAMPING
+        assert em.watchdog_trips == 1
+        em.arm()
+        assert em.tick(JointCommand(seq=em.seq)).drive_mode == DriveMode.ARMED
+    finally:
+        em.close()

@@ -1,0 +1,135 @@
+"""The emulator as a second process over Zenoh on loopback, in lockstep: a PD stander holds the
+robot up; latency, watchdog, malformed packets; identical logs for identical seeds."""
+
+import numpy as np
+
+from stepmpc.messages import HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode
+from stepmpc.sim.log import read_log
+
+from .conftest import edited_config_dir, stand_command
+
+
+def _arm_and_first_packet(sim):
+    packet = sim.client.next_packet(timeout=30.0)
+    sim.client.arm()
+    return packet
+
+
+def test_pd_stander_holds_the_robot_up(tmp_path, sim_process):
+    sim = sim_process(edited_config_dir(tmp_path), "stand", "--duration", "3", "--log", str(tmp_path / "s.npz"))
+    packet = _arm_and_first_packet(sim)
+    while packet.seq < 1500:
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    truth = sim.client.get("ground_truth")
+    outcome = sim.finish()
+    assert not outcome["fallen"] and outcome["deadline_misses"] == 0 and outcome["end"] == "duration"
+    assert truth.base_position[2] > 0.58
+    assert truth.contact.tolist() == [1.0, 1.0]
+    weight = 9.81 * sum(link.mass for link in sim.config.robot.links)
+    assert abs(truth.foot_wrench[:, 2].sum() - weight) < 0.1 * weight
+    log = read_log(tmp_path / "s.npz")
+    assert log.meta["state_source"] == "sensors" and log.meta["timing"] == "lockstep"
+    assert len(log["sensor"]["seq"]) == 1501 and log["truth"]["base_position"][-1, 2] > 0.58
+
+
+def test_command_takes_effect_latency_ticks_later(tmp_path, sim_process):
+    latency = 3
+    sim = sim_process(edited_config_dir(tmp_path, latency_ticks=latency), "stand", "--duration", "0.1")
+    packet = _arm_and_first_packet(sim)
+    marked, tau = 10, 7.0
+    seen = {}
+    while packet.seq < 50:  # the whole run (0.1 s)
+        command = JointCommand(seq=packet.seq)
+        if packet.seq == marked:
+            command.tau_ff[5] = tau  # left shoulder pitch: no gravity load worth mentioning, no PD
+        sim.client.send(command)
+        packet = sim.client.next_packet()
+        seen[packet.seq] = (packet.last_command_seq, packet.joint_torque[5])
+    sim.finish()
+    first = min(seq for seq, (_, torque) in seen.items() if torque == tau)
+    # Command n is applied during tick n + latency, which ends at packet n + latency + 1.
+    assert first == marked + latency + 1
+    assert seen[first][0] == marked
+    assert seen[first + 1][1] == 0.0
+    assert all(last == seq - latency - 1 for seq, (last, _) in seen.items() if seq > latency + 1)
+
+
+def test_watchdog_damps_and_reports_until_rearmed(tmp_path, sim_process):
+    config_dir = edited_config_dir(tmp_path, watchdog_timeout=0.02, lockstep_timeout=0.03)
+    sim = sim_process(config_dir, "stand", "--duration", "1", "--log", str(tmp_path / "w.npz"))
+    hw = sim.config.hardware
+    packet = _arm_and_first_packet(sim)
+    while packet.seq < 40:
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    last_sent = packet.seq - 1
+    while packet.drive_mode == DriveMode.ARMED:  # silence: the emulator ticks on lockstep timeouts
+        packet = sim.client.next_packet()
+    timeout_ticks = round(hw.watchdog_timeout * hw.tick_rate)
+    assert packet.drive_mode == DriveMode.DAMPING
+    assert last_sent + timeout_ticks < packet.seq <= last_sent + timeout_ticks + 2
+    packet = sim.client.next_packet()
+    truth = sim.client.get("ground_truth")
+    expected = -hw.damping_gain * truth.joint_velocity
+    assert np.abs(packet.joint_torque - expected).max() < 0.5
+    status = sim.client.get("status")
+    assert status.drive_mode == DriveMode.DAMPING and status.watchdog_trips == 1
+    for _ in range(3):  # commands alone do not re-arm
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    assert packet.drive_mode == DriveMode.DAMPING
+    sim.client.arm()
+    while packet.drive_mode != DriveMode.ARMED:
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    while packet.seq < 500:  # to the end of the run (1 s)
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    outcome = sim.finish()
+    assert outcome["watchdog_trips"] == 1
+    assert any("watchdog" in text for text in read_log(tmp_path / "w.npz")["event"]["text"])
+
+
+def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, sim_process):
+    sim = sim_process(edited_config_dir(tmp_path), "stand", "--duration", "0.2", "--log", str(tmp_path / "m.npz"))
+    robot_id = sim.config.hardware.link.robot_id
+    packet = _arm_and_first_packet(sim)
+    good = encode(JointCommand(seq=0), robot_id)
+    nan = bytearray(good)
+    nan[HEADER.size:HEADER.size + 8] = np.float64(np.nan).tobytes()
+    bad = [good[:4] + (SCHEMA_VERSION + 1).to_bytes(2, "little") + good[6:], good[:17], bytes(nan),
+           encode(JointCommand(seq=0), robot_id + 1), b""]
+    while packet.seq < 100:
+        if packet.seq == 20:
+            for data in bad:
+                sim.client.command.put_bytes(data)
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    outcome = sim.finish()
+    assert outcome["rejected_messages"] == len(bad) and outcome["ticks"] == 100
+    faults = read_log(tmp_path / "m.npz")["fault"]
+    assert sorted(faults["reason"]) == sorted(["version", "size", "non_finite", "robot_id", "size"])
+
+
+def _lockstep_log(tmp_path, sim_process, name, seed):
+    config_dir = edited_config_dir(tmp_path / name, lockstep_timeout=10.0)
+    path = tmp_path / f"{name}.npz"
+    sim = sim_process(config_dir, "push", "--duration", "1.1", "--seed", str(seed), "--log", str(path),
+                      tools=False)
+    packet = _arm_and_first_packet(sim)
+    while packet.seq < 550:
+        sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    sim.finish()
+    return path
+
+
+def test_two_lockstep_runs_with_the_same_seed_give_identical_logs(tmp_path, sim_process):
+    a = _lockstep_log(tmp_path, sim_process, "a", 4)
+    b = _lockstep_log(tmp_path, sim_process, "b", 4)
+    c = _lockstep_log(tmp_path, sim_process, "c", 5)
+    assert a.read_bytes() == b.read_bytes()
+    log_a, log_c = read_log(a), read_log(c)
+    assert not np.array_equal(log_a["sensor"]["joint_position"], log_c["sensor"]["joint_position"])
+    assert np.abs(log_a["truth"]["push_force"][:, 0]).max() == 140.0
