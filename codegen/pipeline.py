@@ -129,6 +129,8 @@ def _dims_header(fn, horizon: int, rho: float, record: dict) -> str:
         f"#define STEPMPC_LMPC_NC {fn.n_constraints}         /* QP constraints */",
         f"#define STEPMPC_LMPC_NNZ_P {fn.p_sparsity.nnz()}", f"#define STEPMPC_LMPC_NNZ_A {fn.a_sparsity.nnz()}",
         f"#define STEPMPC_LMPC_RHO {rho!r}  /* OSQP's configured initial rho */",
+        "/* u = S u~: scale of the QP's input variables (N, N m per unit) */",
+        "#define STEPMPC_LMPC_INPUT_SCALE {" + ", ".join(repr(float(v)) for v in fn.input_scale) + "}",
         "", "/* Offsets into the parameter vector p */",
     ]
     lines += [f"#define STEPMPC_LMPC_P_{b.name.upper()} {b.offset}  /* {b.shape} */"

@@ -58,8 +58,12 @@ class PythonLmpc:
                       np.asarray(values["l"]).ravel(), np.asarray(values["u"]).ravel())
 
     def solve(self, p: np.ndarray):
-        """Build the QP from parameters p and solve it; returns osqp-python's result."""
-        return self.solve_qp(self.qp_data(p))
+        """Build the QP from parameters p (CasADi) and solve it (osqp-python), passing the
+        nonzeros straight through; returns osqp-python's result."""
+        values = self.functions.qp_data(p)
+        self._osqp.update(q=values[1].full().ravel(), l=values[3].full().ravel(), u=values[4].full().ravel(),
+                          Px=np.asarray(values[0].nonzeros()), Ax=np.asarray(values[2].nonzeros()))
+        return self._osqp.solve()
 
     def solve_qp(self, qp: QpData):
         self._osqp.update(q=qp.q, l=qp.l, u=qp.u, Px=qp.P.data, Ax=qp.A.data)

@@ -78,35 +78,32 @@ class LmpcParameters:
         """The parameter vector of `lmpc_layout`, validated; written into `out` if given."""
         blocks = parameter_blocks(horizon)
         out = np.empty(size(blocks)) if out is None else out
-        values = {
-            "x_t": self.x_t, "u_t": self.u_t, "x_ref": self.x_ref, "eta": self.eta, "ts": self.ts,
-            "plane_normal": self.plane_normal, "plane_offset": self.plane_offset,
-            "nominal_steps": self.nominal_steps, "foot_yaw": self.foot_yaw,
-            "foot_lengths": (self.heel_length, self.toe_length),
-        }
-        for name, block in blocks.items():
-            value = np.asarray(values[name], dtype=float)
-            shape = block.shape if value.ndim else ()
-            if value.shape != shape and not (value.ndim == 0 and block.shape == (1,)):
-                raise ValueError(f"LMPC parameter {name}: shape {value.shape}, expected {block.shape}")
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"LMPC parameter {name}: not finite ({value.ravel().tolist()})")
-            out[block.slice] = value.ravel()
+        values = (self.x_t, self.u_t, self.x_ref, self.eta, self.ts, self.plane_normal, self.plane_offset,
+                  self.nominal_steps, self.foot_yaw, (self.heel_length, self.toe_length))
+        for block, value in zip(blocks.values(), values):
+            shape = np.shape(value)
+            if shape != block.shape and not (shape == () and block.shape == (1,)):
+                raise ValueError(f"LMPC parameter {block.name}: shape {shape}, expected {block.shape}")
+            out[block.slice] = np.ravel(value)
+        if not np.isfinite(out).all():
+            bad = [b.name for b in blocks.values() if not np.isfinite(out[b.slice]).all()]
+            raise ValueError(f"LMPC parameter {', '.join(bad)}: not finite")
         _check_ranges(out, blocks)
         return out
 
 
 def _check_ranges(p: np.ndarray, blocks) -> None:
     eta = p[blocks["eta"].slice]
-    if not np.all((eta == 0.0) | (eta == 1.0)) or eta.sum() > 2:
+    steps = int((eta == 1.0).sum())
+    if steps + int((eta == 0.0).sum()) != eta.size or steps > 2:
         raise ValueError(f"LMPC parameter eta: must be 0/1 with at most two steps (got {eta.tolist()})")
     if not p[blocks["ts"].offset] > 0.0:
         raise ValueError(f"LMPC parameter ts: must be > 0 s (got {p[blocks['ts'].offset]})")
     normal = p[blocks["plane_normal"].slice]
-    if not normal[2] ** 2 > 0.25 * normal @ normal:
+    if not normal[2] * normal[2] > 0.25 * float(normal @ normal):
         raise ValueError(f"LMPC parameter plane_normal: zero or steeper than 60 degrees ({normal.tolist()})")
     lengths = p[blocks["foot_lengths"].slice]
-    if np.any(lengths < 0.0):
+    if lengths[0] < 0.0 or lengths[1] < 0.0:
         raise ValueError(f"LMPC parameter heel_length/toe_length: must be >= 0 m (got {lengths.tolist()})")
 
 
@@ -148,6 +145,7 @@ class LmpcSolver:
         if self.n_parameters != size(parameter_blocks(self.horizon)):
             raise RuntimeError(f"{self.library_path} does not match lmpc_layout: regenerate")
         self._lib = lib
+        self._blocks = parameter_blocks(self.horizon)
         self._ws = ctypes.create_string_buffer(lib.stepmpc_lmpc_workspace_size())
         base = ctypes.addressof(self._ws)
         ws = ctypes.c_void_p(base)
@@ -224,11 +222,11 @@ class LmpcSolver:
         p = np.asarray(p, dtype=float)
         if p.shape != (self.n_parameters,):
             raise ValueError(f"LMPC parameter vector: shape {p.shape}, expected ({self.n_parameters},)")
-        bad = ~np.isfinite(p)
-        if bad.any():
-            names = [b.name for b in parameter_blocks(self.horizon).values() if bad[b.slice].any()]
+        blocks = self._blocks
+        if not np.isfinite(p).all():
+            names = [b.name for b in blocks.values() if not np.isfinite(p[b.slice]).all()]
             raise ValueError(f"LMPC parameter {', '.join(names)}: not finite")
-        _check_ranges(p, parameter_blocks(self.horizon))
+        _check_ranges(p, blocks)
         self._p[:] = p
 
     def _run(self) -> LmpcSolution:

@@ -15,12 +15,15 @@ Parameter vector p, in this order (name: shape):
   foot_yaw (3)    yaw (rad, world) of the stance foot: now, after step 1, after step 2
   foot_lengths (2)  heel length l_h, toe length l_t (m) of the line foot, eq. (12)
 
-Decision vector z = [x_1 .. x_N (N, 15), u_0 .. u_{N-1} (N, 6), delta_c_1 (3), delta_c_2 (3)].
+Decision vector z = [x_1 .. x_N (N, 15), u~_0 .. u~_{N-1} (N, 6), delta_c_1 (3), delta_c_2 (3)], with
+the inputs scaled (u = S u~, S = STEPMPC_LMPC_INPUT_SCALE of the generated dims header; the C API's
+solution getters return unscaled u).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 N_STATE = 15
 N_INPUT = 6
@@ -53,8 +56,9 @@ def _blocks(entries: list[tuple[str, tuple[int, ...]]]) -> dict[str, Block]:
     return blocks
 
 
+@lru_cache(maxsize=8)
 def parameter_blocks(horizon: int) -> dict[str, Block]:
-    """The parameter vector's blocks, in order, for horizon N."""
+    """The parameter vector's blocks, in order, for horizon N (cached: do not mutate)."""
     return _blocks([
         ("x_t", (N_STATE,)), ("u_t", (N_INPUT,)), ("x_ref", (horizon, N_STATE)), ("eta", (horizon,)),
         ("ts", (1,)), ("plane_normal", (3,)), ("plane_offset", (1,)), ("nominal_steps", (2, N_STEP)),
@@ -62,8 +66,9 @@ def parameter_blocks(horizon: int) -> dict[str, Block]:
     ])
 
 
+@lru_cache(maxsize=8)
 def decision_blocks(horizon: int) -> dict[str, Block]:
-    """The QP decision vector's blocks, in order, for horizon N."""
+    """The QP decision vector's blocks, in order, for horizon N (cached: do not mutate)."""
     return _blocks([("x", (horizon, N_STATE)), ("u", (horizon, N_INPUT)),
                     ("delta_c_1", (N_STEP,)), ("delta_c_2", (N_STEP,))])
 

@@ -44,7 +44,7 @@ typedef struct {
     double A_x[STEPMPC_LMPC_NNZ_A];            /* A nonzeros, CSC order */
     double l[STEPMPC_LMPC_NC];
     double u[STEPMPC_LMPC_NC];
-    double z[STEPMPC_LMPC_NZ];                 /* last primal solution (valid if status solved) */
+    double z[STEPMPC_LMPC_NZ];                 /* last primal solution, inputs scaled (valid if solved) */
     const double *casadi_arg[STEPMPC_LMPC_CASADI_SZ_ARG];
     double *casadi_res[STEPMPC_LMPC_CASADI_SZ_RES];
     long long casadi_iw[STEPMPC_LMPC_CASADI_SZ_IW + 1];
@@ -70,7 +70,7 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws);
 
 /* Copy the last solution out; any pointer may be NULL.
  *   x     (N+1) x 15, row-major: x_0 = x_t, then x_1..x_N
- *   u     N x 6, row-major: u_0..u_{N-1}
+ *   u     N x 6, row-major: u_0..u_{N-1}, unscaled (N, N m)
  *   step1, step2 (3): c_t + delta_c_1, c_t + delta_c_2, world, m
  *   delta_c_1, delta_c_2 (3), m */
 void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, double *u, double *step1,

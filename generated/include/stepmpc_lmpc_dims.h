@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash ac5c2eb4f92b73111ce8ad20e8c63c7149645eb72ff69f730119dae6d7304d51. */
+ * Input hash f6ea85e119f75c2009e6c5d415e519fb69f62bcb3f0fc4f81a06faad002ee10e. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
@@ -8,10 +8,12 @@
 #define STEPMPC_LMPC_NU 6
 #define STEPMPC_LMPC_NP 197         /* parameters */
 #define STEPMPC_LMPC_NZ 216         /* QP variables */
-#define STEPMPC_LMPC_NC 286         /* QP constraints */
+#define STEPMPC_LMPC_NC 266         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
-#define STEPMPC_LMPC_NNZ_A 1596
+#define STEPMPC_LMPC_NNZ_A 1476
 #define STEPMPC_LMPC_RHO 0.1  /* OSQP's configured initial rho */
+/* u = S u~: scale of the QP's input variables (N, N m per unit) */
+#define STEPMPC_LMPC_INPUT_SCALE {244.15644987000007, 244.15644987000007, 244.15644987000007, 12.207822493500004, 12.207822493500004, 12.207822493500004}
 
 /* Offsets into the parameter vector p */
 #define STEPMPC_LMPC_P_X_T 0  /* (15,) */
@@ -35,18 +37,18 @@
 #define STEPMPC_LMPC_ROWS_DYNAMICS 0
 #define STEPMPC_LMPC_NROWS_DYNAMICS 150
 #define STEPMPC_LMPC_ROWS_CONE 150
-#define STEPMPC_LMPC_NROWS_CONE 120
-#define STEPMPC_LMPC_ROWS_LEG_EXTENSION 270
+#define STEPMPC_LMPC_NROWS_CONE 100
+#define STEPMPC_LMPC_ROWS_LEG_EXTENSION 250
 #define STEPMPC_LMPC_NROWS_LEG_EXTENSION 8
-#define STEPMPC_LMPC_ROWS_STEP_SIZE 278
+#define STEPMPC_LMPC_ROWS_STEP_SIZE 258
 #define STEPMPC_LMPC_NROWS_STEP_SIZE 6
-#define STEPMPC_LMPC_ROWS_PLANE 284
+#define STEPMPC_LMPC_ROWS_PLANE 264
 #define STEPMPC_LMPC_NROWS_PLANE 2
 
 /* Work sizes of the CasADi functions (the largest of the three) */
 #define STEPMPC_LMPC_CASADI_SZ_ARG 3
 #define STEPMPC_LMPC_CASADI_SZ_RES 5
 #define STEPMPC_LMPC_CASADI_SZ_IW 0
-#define STEPMPC_LMPC_CASADI_SZ_W 123
+#define STEPMPC_LMPC_CASADI_SZ_W 127
 
 #endif

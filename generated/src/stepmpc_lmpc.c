@@ -119,7 +119,11 @@ void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, doub
         memcpy(x, ws->p + STEPMPC_LMPC_P_X_T, STEPMPC_LMPC_NX * sizeof(double));
         memcpy(x + STEPMPC_LMPC_NX, ws->z + STEPMPC_LMPC_Z_X, STEPMPC_LMPC_N * STEPMPC_LMPC_NX * sizeof(double));
     }
-    if (u) memcpy(u, ws->z + STEPMPC_LMPC_Z_U, STEPMPC_LMPC_N * STEPMPC_LMPC_NU * sizeof(double));
+    if (u) {
+        static const double scale[STEPMPC_LMPC_NU] = STEPMPC_LMPC_INPUT_SCALE;
+        for (i = 0; i < STEPMPC_LMPC_N * STEPMPC_LMPC_NU; ++i)
+            u[i] = scale[i % STEPMPC_LMPC_NU] * ws->z[STEPMPC_LMPC_Z_U + i];
+    }
     for (i = 0; i < 3; ++i) {
         if (step1) step1[i] = c_t[i] + dc1[i];
         if (step2) step2[i] = c_t[i] + dc2[i];
