@@ -32,27 +32,33 @@ def test_embedded_equals_osqp_python(solved):
         assert np.max(np.abs(z - z_py)) <= 1e-6
 
 
-# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-5 on
-# this QP (measured over the 200 problems). The issue's 1e-4 on z is NOT reached by ADMM here:
-# these bounds document what is, and fail if the solver gets worse.
-OBJECTIVE_REL_MAX = 1e-3
-COM_POSITION_M_MAX, COM_POSITION_M_MEDIAN = 1e-2, 1e-3
-STEP_M_MAX, STEP_M_MEDIAN = 4e-2, 1e-3
-FORCE_N_MAX = 30.0
+# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-6 on
+# this QP (measured over the 200 problems: CoM positions <= 4e-5 m, steps <= 1.6e-4 m, angular
+# rates <= 9e-4 rad/s, forces <= 0.05 N). The issue's 1e-4 holds for the CoM positions and the
+# steps' median, not for every component: these bounds document that, and fail if it gets worse.
+OBJECTIVE_REL_MAX = 1e-5
+COM_POSITION_M_MAX = 1e-4
+STATE_MAX = 2e-3
+STEP_M_MAX, STEP_M_MEDIAN = 5e-4, 1e-5
+FORCE_N_MAX = 0.2
 
 
-def test_embedded_vs_proxsuite(solved):
-    com, step = [], []
-    for _, _, z, _, z_px, qp in solved:
+def test_embedded_vs_proxsuite(solved, functions, config):
+    n = config.lmpc.horizon
+    scale = functions.input_scale
+    steps = []
+    for _, sol, z, _, z_px, qp in solved:
         p_full = qp.full_p()
         obj = lambda v: 0.5 * v @ (p_full @ v) + qp.q @ v  # noqa: E731
         assert abs(obj(z) - obj(z_px)) <= OBJECTIVE_REL_MAX * abs(obj(z_px))
         dz = np.abs(z - z_px)
-        com.append(dz[:150].reshape(10, 15)[:, 0:3].max())
-        step.append(dz[210:216].max())
-        assert dz[150:210].reshape(10, 6)[:, 0:3].max() <= FORCE_N_MAX
-    assert max(com) <= COM_POSITION_M_MAX and np.median(com) <= COM_POSITION_M_MEDIAN
-    assert max(step) <= STEP_M_MAX and np.median(step) <= STEP_M_MEDIAN
+        states = dz[:15 * n].reshape(n, 15)
+        assert states[:, 0:3].max() <= COM_POSITION_M_MAX
+        assert states.max() <= STATE_MAX
+        forces = np.abs(sol.u - scale * z_px[15 * n:21 * n].reshape(n, 6))[:, 0:3]
+        assert forces.max() <= FORCE_N_MAX
+        steps.append(dz[21 * n:].max())
+    assert max(steps) <= STEP_M_MAX and np.median(steps) <= STEP_M_MEDIAN
 
 
 def _plan(p, sol, horizon):
@@ -65,7 +71,7 @@ def _plan(p, sol, horizon):
 def test_constraints_hold(solved, solver, config):
     cfg = config.lmpc
     n = cfg.horizon
-    tol = 5e-3  # OSQP primal residual at eps_abs = eps_rel = 1e-5, in state units (measured <= 2.5e-3)
+    tol = 1e-4  # OSQP primal residual at eps_abs = eps_rel = 1e-6, in the constraints' units
     for p, sol, *_ in solved:
         par = _plan(p, sol, n)
         a, b, d = solver.srb_discrete(par["x_t"], par["u_t"], float(par["ts"][0]))
