@@ -102,8 +102,9 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws) {
     ws->dual_residual = SOLVER->info->dual_res;
     if (ws->status == STEPMPC_LMPC_SOLVED || ws->status == STEPMPC_LMPC_SOLVED_INACCURATE) {
         memcpy(ws->z, SOLVER->solution->x, sizeof ws->z);
-    } else {
-        /* A failed solve's iterate is a poor warm start (or an infeasibility certificate). */
+    } else if (ws->status != STEPMPC_LMPC_MAX_ITER) {
+        /* An infeasible or failed solve leaves a certificate, not an iterate: start the next one
+         * cold. (A capped solve's iterate is close to the optimum: it stays the warm start.) */
         osqp_cold_start(SOLVER);
     }
     return ws->status;

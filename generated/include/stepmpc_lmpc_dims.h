@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash f6ea85e119f75c2009e6c5d415e519fb69f62bcb3f0fc4f81a06faad002ee10e. */
+ * Input hash c548f6c1b38b42202edc4250fffb57a01e605c8c020da3cd075ad329d73c2f67. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -15,7 +15,7 @@ from stepmpc.config import REPO_ROOT, ConfigError, load_config
     ("delta_c_max = [0.4, 0.3, 0.2]", "delta_c_max = [0.4, 0.3]", ("delta_c_max", "3 elements")),
     ("alpha = 1.6", "alpha = 2.5", ("osqp.alpha", "< 2.0")),
     ("footstep = [1e3, 1e3, 1e3]", "footstep = [1e3, -1.0, 1e3]", ("footstep", "> 0")),
-    ("max_iter = 4000", "max_iter = 10.5", ("max_iter", "integer")),
+    ("max_iter = 1000", "max_iter = 10.5", ("max_iter", "integer")),
 ])
 def test_bad_lmpc_value(tmp_path, old, new, fragments):
     target = tmp_path / "config"
