@@ -198,6 +198,8 @@ class QpFunctions:
     n_constraints: int
     row_blocks: dict          # constraint block name -> (first row, number of rows)
     input_scale: np.ndarray   # S (6): u_k = S u~_k, N and N m per QP unit
+    z_scale: np.ndarray       # (n_variables): physical z = z_scale * QP z (S, then any Ruiz scaling)
+    cost_scale: float = 1.0   # QP objective = cost_scale * physical objective
 
     @property
     def p_sparsity(self) -> ca.Sparsity:
@@ -315,4 +317,5 @@ def build_qp(cfg: LmpcConfig, body: RigidBody) -> QpFunctions:
                           ["p"], ["P", "q", "A", "l", "u"])
     return QpFunctions(dynamics=f, discrete=discrete, qp_data=qp_data, n_parameters=p.numel(),
                        n_variables=z.numel(), n_constraints=len(rows), row_blocks=row_blocks,
-                       input_scale=input_scale)
+                       input_scale=input_scale,
+                       z_scale=np.concatenate([np.ones(zb["x"].size), np.tile(input_scale, n), np.ones(6)]))

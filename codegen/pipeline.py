@@ -30,7 +30,7 @@ MANIFEST = "manifest.json"
 PREFIX = "stepmpc_lmpc"
 # Every source whose content shapes the output; editing one makes generated/ stale.
 SOURCES = [
-    "codegen/formulation.py", "codegen/pipeline.py", "runtime/lmpc_layout.py",
+    "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "runtime/lmpc_layout.py",
     "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c",
     "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake",
 ]
@@ -70,9 +70,17 @@ def check_consistency(config: Config):
 
 # --- stage 2 ---------------------------------------------------------------------------------
 def build_functions(config: Config, body):
-    from .formulation import build_qp
+    """The QP of `formulation`, equilibrated once (`scaling`) at the setup problem."""
+    import dataclasses
 
-    return build_qp(config.lmpc, body)
+    from . import scaling
+    from .formulation import OSQP_INFINITY, build_qp
+
+    fn = build_qp(config.lmpc, body)
+    big_p, q, big_a, _, _ = osqp_setup_data(fn, setup_parameters(config, body))
+    ruiz = scaling.ruiz(big_p, q, big_a, config.lmpc.osqp.scaling)
+    return dataclasses.replace(fn, qp_data=scaling.apply(fn.qp_data, ruiz, OSQP_INFINITY),
+                               z_scale=fn.z_scale * ruiz.d, cost_scale=fn.cost_scale * ruiz.c)
 
 
 # --- stage 3 ---------------------------------------------------------------------------------
@@ -129,8 +137,11 @@ def _dims_header(fn, horizon: int, rho: float, record: dict) -> str:
         f"#define STEPMPC_LMPC_NC {fn.n_constraints}         /* QP constraints */",
         f"#define STEPMPC_LMPC_NNZ_P {fn.p_sparsity.nnz()}", f"#define STEPMPC_LMPC_NNZ_A {fn.a_sparsity.nnz()}",
         f"#define STEPMPC_LMPC_RHO {rho!r}  /* OSQP's configured initial rho */",
-        "/* u = S u~: scale of the QP's input variables (N, N m per unit) */",
-        "#define STEPMPC_LMPC_INPUT_SCALE {" + ", ".join(repr(float(v)) for v in fn.input_scale) + "}",
+        "/* Physical z = STEPMPC_LMPC_Z_SCALE * QP z; physical cost = QP cost / STEPMPC_LMPC_COST_SCALE */",
+        f"#define STEPMPC_LMPC_COST_SCALE {float(fn.cost_scale)!r}",
+        "#define STEPMPC_LMPC_Z_SCALE { \\",
+        *[f"    {', '.join(repr(float(v)) for v in fn.z_scale[i:i + 4])}, \\" for i in range(0, fn.n_variables, 4)],
+        "}",
         "", "/* Offsets into the parameter vector p */",
     ]
     lines += [f"#define STEPMPC_LMPC_P_{b.name.upper()} {b.offset}  /* {b.shape} */"
@@ -178,11 +189,13 @@ def osqp_setup_data(fn, p: np.ndarray):
 
 
 def osqp_settings(cfg) -> dict:
-    """The config's OSQP settings as osqp-python keywords (polishing is not in embedded mode)."""
+    """The config's OSQP settings as osqp-python keywords. Polishing is not in embedded mode;
+    OSQP's scaling is off because the QP data come equilibrated (`scaling`, `osqp.scaling` Ruiz
+    iterations at codegen), so eps_abs/eps_rel apply to the equilibrated QP."""
     s = cfg.osqp
     return dict(rho=s.rho, sigma=s.sigma, alpha=s.alpha, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
                 eps_prim_inf=s.eps_prim_inf, eps_dual_inf=s.eps_dual_inf, max_iter=s.max_iter,
-                check_termination=s.check_termination, scaling=s.scaling, adaptive_rho=s.adaptive_rho,
+                check_termination=s.check_termination, scaling=0, adaptive_rho=s.adaptive_rho,
                 adaptive_rho_interval=s.adaptive_rho_interval, warm_starting=s.warm_starting,
                 polishing=False, verbose=False)
 

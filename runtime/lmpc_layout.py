@@ -15,9 +15,10 @@ Parameter vector p, in this order (name: shape):
   foot_yaw (3)    yaw (rad, world) of the stance foot: now, after step 1, after step 2
   foot_lengths (2)  heel length l_h, toe length l_t (m) of the line foot, eq. (12)
 
-Decision vector z = [x_1 .. x_N (N, 15), u~_0 .. u~_{N-1} (N, 6), delta_c_1 (3), delta_c_2 (3)], with
-the inputs scaled (u = S u~, S = STEPMPC_LMPC_INPUT_SCALE of the generated dims header; the C API's
-solution getters return unscaled u).
+Decision vector z = [x_1 .. x_N (N, 15), u_0 .. u_{N-1} (N, 6), delta_c_1 (3), delta_c_2 (3)] in
+physical units; the QP's own variables are this z divided elementwise by STEPMPC_LMPC_Z_SCALE of the
+generated dims header (input scaling and Ruiz equilibration, codegen/scaling.py). The C API's
+solution getters return physical units.
 """
 
 from __future__ import annotations

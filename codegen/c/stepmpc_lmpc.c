@@ -14,6 +14,9 @@
 
 #define SOLVER (&stepmpc_lmpc_osqp_solver)
 
+/* The QP's variables are scaled (stepmpc/codegen/scaling.py): physical z = Z_SCALE * QP z. */
+static const double Z_SCALE[STEPMPC_LMPC_NZ] = STEPMPC_LMPC_Z_SCALE;
+
 static double now_s(void) {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
@@ -97,7 +100,7 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws) {
     ws->solve_time_s = now_s() - t1;
     ws->status = map_status(SOLVER->info->status_val);
     ws->iterations = (int)SOLVER->info->iter;
-    ws->objective = SOLVER->info->obj_val;
+    ws->objective = SOLVER->info->obj_val / STEPMPC_LMPC_COST_SCALE;
     ws->primal_residual = SOLVER->info->prim_res;
     ws->dual_residual = SOLVER->info->dual_res;
     if (ws->status == STEPMPC_LMPC_SOLVED || ws->status == STEPMPC_LMPC_SOLVED_INACCURATE) {
@@ -118,18 +121,19 @@ void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, doub
     int i;
     if (x) {
         memcpy(x, ws->p + STEPMPC_LMPC_P_X_T, STEPMPC_LMPC_NX * sizeof(double));
-        memcpy(x + STEPMPC_LMPC_NX, ws->z + STEPMPC_LMPC_Z_X, STEPMPC_LMPC_N * STEPMPC_LMPC_NX * sizeof(double));
+        for (i = 0; i < STEPMPC_LMPC_N * STEPMPC_LMPC_NX; ++i)
+            x[STEPMPC_LMPC_NX + i] = Z_SCALE[STEPMPC_LMPC_Z_X + i] * ws->z[STEPMPC_LMPC_Z_X + i];
     }
     if (u) {
-        static const double scale[STEPMPC_LMPC_NU] = STEPMPC_LMPC_INPUT_SCALE;
         for (i = 0; i < STEPMPC_LMPC_N * STEPMPC_LMPC_NU; ++i)
-            u[i] = scale[i % STEPMPC_LMPC_NU] * ws->z[STEPMPC_LMPC_Z_U + i];
+            u[i] = Z_SCALE[STEPMPC_LMPC_Z_U + i] * ws->z[STEPMPC_LMPC_Z_U + i];
     }
     for (i = 0; i < 3; ++i) {
-        if (step1) step1[i] = c_t[i] + dc1[i];
-        if (step2) step2[i] = c_t[i] + dc2[i];
-        if (delta_c_1) delta_c_1[i] = dc1[i];
-        if (delta_c_2) delta_c_2[i] = dc2[i];
+        double d1 = Z_SCALE[STEPMPC_LMPC_Z_DELTA_C_1 + i] * dc1[i], d2 = Z_SCALE[STEPMPC_LMPC_Z_DELTA_C_2 + i] * dc2[i];
+        if (step1) step1[i] = c_t[i] + d1;
+        if (step2) step2[i] = c_t[i] + d2;
+        if (delta_c_1) delta_c_1[i] = d1;
+        if (delta_c_2) delta_c_2[i] = d2;
     }
 }
 

@@ -44,14 +44,14 @@ typedef struct {
     double A_x[STEPMPC_LMPC_NNZ_A];            /* A nonzeros, CSC order */
     double l[STEPMPC_LMPC_NC];
     double u[STEPMPC_LMPC_NC];
-    double z[STEPMPC_LMPC_NZ];                 /* last primal solution, inputs scaled (valid if solved) */
+    double z[STEPMPC_LMPC_NZ];                 /* last QP solution, scaled (physical: STEPMPC_LMPC_Z_SCALE * z) */
     const double *casadi_arg[STEPMPC_LMPC_CASADI_SZ_ARG];
     double *casadi_res[STEPMPC_LMPC_CASADI_SZ_RES];
     long long casadi_iw[STEPMPC_LMPC_CASADI_SZ_IW + 1];
     double casadi_w[STEPMPC_LMPC_CASADI_SZ_W + 1];
     int status;                                /* stepmpc_lmpc_status of the last solve */
     int iterations;                            /* ADMM iterations of the last solve */
-    double objective;                          /* 1/2 z'Pz + q'z at the solution */
+    double objective;                          /* physical objective (QP's / STEPMPC_LMPC_COST_SCALE) */
     double primal_residual, dual_residual;     /* OSQP's residual norms */
     double fill_time_s;                        /* time to compute and load the QP data, s */
     double solve_time_s;                       /* time in osqp_solve, s */
@@ -70,7 +70,8 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws);
 
 /* Copy the last solution out; any pointer may be NULL.
  *   x     (N+1) x 15, row-major: x_0 = x_t, then x_1..x_N
- *   u     N x 6, row-major: u_0..u_{N-1}, unscaled (N, N m)
+ *   u     N x 6, row-major: u_0..u_{N-1} (N, N m)
+ * (all in physical units: the QP's scaling is undone here)
  *   step1, step2 (3): c_t + delta_c_1, c_t + delta_c_2, world, m
  *   delta_c_1, delta_c_2 (3), m */
 void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, double *u, double *step1,

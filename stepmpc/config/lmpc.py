@@ -42,7 +42,7 @@ class OsqpSettings:
     eps_dual_inf: float = field(metadata=check(gt=0.0))
     max_iter: int = field(metadata=check(ge=1))
     check_termination: int = field(metadata=check(ge=1, doc="check convergence every this many iterations"))
-    scaling: int = field(metadata=check(ge=0, doc="Ruiz equilibration iterations"))
+    scaling: int = field(metadata=check(ge=0, doc="Ruiz iterations, applied once at codegen (OSQP's own off)"))
     adaptive_rho: bool
     adaptive_rho_interval: int = field(metadata=check(ge=1))
     warm_starting: bool

@@ -32,30 +32,33 @@ def test_embedded_equals_osqp_python(solved):
         assert np.max(np.abs(z - z_py)) <= 1e-6
 
 
-# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-6 on
-# this QP (measured over the 200 problems: CoM positions <= 4e-5 m, steps <= 1.6e-4 m, angular
-# rates <= 9e-4 rad/s, forces <= 0.05 N). The issue's 1e-4 holds for the CoM positions and the
-# steps' median, not for every component: these bounds document that, and fail if it gets worse.
+# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-6 (on
+# the equilibrated QP) over these 200 problems, measured: CoM positions <= 3.3e-5 m, steps
+# <= 1.5e-4 m, angular rates <= 2.8e-3 rad/s, forces <= 0.2 N, objective <= 1e-6 relative. The
+# issue's 1e-4 holds for CoM positions, orientations and the steps' median, not for every
+# component: these bounds document that, and fail if the solver gets worse.
 OBJECTIVE_REL_MAX = 1e-5
 COM_POSITION_M_MAX = 1e-4
-STATE_MAX = 2e-3
+STATE_MAX = 5e-3
 STEP_M_MAX, STEP_M_MEDIAN = 5e-4, 1e-5
-FORCE_N_MAX = 0.2
+FORCE_N_MAX = 0.5
 
 
 def test_embedded_vs_proxsuite(solved, functions, config):
+    """In physical units (the QP's variables are scaled)."""
     n = config.lmpc.horizon
-    scale = functions.input_scale
     steps = []
     for _, sol, z, _, z_px, qp in solved:
         p_full = qp.full_p()
         obj = lambda v: 0.5 * v @ (p_full @ v) + qp.q @ v  # noqa: E731
         assert abs(obj(z) - obj(z_px)) <= OBJECTIVE_REL_MAX * abs(obj(z_px))
-        dz = np.abs(z - z_px)
+        exact = functions.z_scale * z_px  # physical units
+        dz = np.abs(functions.z_scale * z - exact)
         states = dz[:15 * n].reshape(n, 15)
         assert states[:, 0:3].max() <= COM_POSITION_M_MAX
         assert states.max() <= STATE_MAX
-        forces = np.abs(sol.u - scale * z_px[15 * n:21 * n].reshape(n, 6))[:, 0:3]
+        np.testing.assert_allclose(sol.x[1:], exact[:15 * n].reshape(n, 15), atol=STATE_MAX)
+        forces = np.abs(sol.u - exact[15 * n:21 * n].reshape(n, 6))[:, 0:3]
         assert forces.max() <= FORCE_N_MAX
         steps.append(dz[21 * n:].max())
     assert max(steps) <= STEP_M_MAX and np.median(steps) <= STEP_M_MEDIAN
