@@ -60,20 +60,34 @@ def build(target: str = "native", source: Path | None = None, build_root: Path |
         configure.append(f"-DCMAKE_TOOLCHAIN_FILE={source / 'toolchain-aarch64.cmake'}")
     _run(configure, out)
     _run(["cmake", "--build", str(out), "-j", "2"], out)
+    # A content-addressed copy: a process that already loaded an older build of the same path
+    # would otherwise get the old code back from dlopen.
+    shutil.copy2(out / SHARED_LIBRARY, out / _versioned_library(stamp))
     (out / STAMP).write_text(json.dumps({"source": str(source), "stamp": stamp}) + "\n")
     return out
+
+
+def _versioned_library(stamp: str) -> str:
+    return SHARED_LIBRARY.replace(".so", f"-{stamp[:16]}.so")
+
+
+def shared_library(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path:
+    """The shared library built from the current generated tree, built first if needed."""
+    out = ensure_built(target, source, build_root)
+    return out / _versioned_library(json.loads((out / STAMP).read_text())["stamp"])
 
 
 def is_current(target: str, source: Path | None = None, build_root: Path | None = None) -> bool:
     source = Path(source or REPO_ROOT / "generated").resolve()
     out = build_dir(target, build_root)
     stamp_file = out / STAMP
-    if not stamp_file.exists() or not (out / SHARED_LIBRARY).exists():
+    if not stamp_file.exists():
         return False
     try:
-        return json.loads(stamp_file.read_text())["stamp"] == source_stamp(source)
+        stamp = json.loads(stamp_file.read_text())["stamp"]
     except (ValueError, KeyError):
         return False
+    return stamp == source_stamp(source) and (out / _versioned_library(stamp)).exists()
 
 
 def ensure_built(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path:

@@ -13,7 +13,8 @@ Scaled inputs: the QP's input variables are u~_k = S^-1 u_k with S = diag(M g (x
 l_s = INPUT_MOMENT_ARM: forces in body weights, moments in body weight times 5 cm. This changes
 nothing in the optimum but puts every variable near unit size; OSQP's Ruiz equilibration alone
 does not reach that (it is computed once, at setup), and ADMM needs 5x fewer iterations with it
-(150 -> 30 median on the synthetic gait at the same accuracy). The C API returns unscaled u.
+(150 -> 30 median on the synthetic gait at the same accuracy). On top of this, `scaling`
+equilibrates the whole QP once at codegen (Ruiz). The C API returns physical units.
 
 Model. State x = [p_c, Theta, p_c_dot, Theta_dot, c] (15), input u = [F, m] (6), both in the
 world frame, m about c. SRB dynamics, eq. (3):

@@ -132,9 +132,9 @@ class LmpcSolver:
     """The generated LMPC, loaded from its shared library (built first if missing or stale)."""
 
     def __init__(self, generated: Path | None = None, build_root: Path | None = None):
-        from stepmpc.codegen.build import SHARED_LIBRARY, ensure_built
+        from stepmpc.codegen.build import shared_library
 
-        self.library_path = ensure_built("native", generated, build_root) / SHARED_LIBRARY
+        self.library_path = shared_library("native", generated, build_root)
         lib = ctypes.CDLL(str(self.library_path))
         lib.stepmpc_lmpc_dimension.restype = ctypes.c_int
         lib.stepmpc_lmpc_workspace_size.restype = ctypes.c_ulong

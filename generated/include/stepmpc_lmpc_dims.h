@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash d716161da5b4fc6cd6c7878cccffb8b66d4b962d08487cb5193c753a45098205. */
+ * Input hash aa982fff560d6128ce0f8b440ce162e8f2f29591ee4032b8399e8e747e9a26a6. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -39,3 +39,34 @@ def test_hand_edit_is_detected(tmp_path):
     path.write_text(path.read_text() + "\n")
     with pytest.raises(pipeline.StaleError, match="modified after generation"):
         pipeline.check(load_config(), out)
+
+
+def test_binding_rebuilds_when_generated_changes(tmp_path, problems):
+    """LmpcSolver builds a missing library, and rebuilds (and reloads) after a regeneration."""
+    from stepmpc.runtime.lmpc import LmpcSolver
+
+    config_dir = tmp_path / "config"
+    shutil.copytree(REPO_ROOT / "config", config_dir)
+    out, build_root = tmp_path / "generated", tmp_path / "build"
+    pipeline.generate(load_config(config_dir), out)
+    before = LmpcSolver(out, build_root)
+    first = before.solve(problems[3])
+    robot = config_dir / "robot.toml"
+    robot.write_text(robot.read_text().replace("mass = 8.52", "mass = 12.52", 1))
+    pipeline.generate(load_config(config_dir), out)
+    after = LmpcSolver(out, build_root)
+    assert after.library_path != before.library_path
+    second = after.solve(problems[3])
+    assert first.status.usable and second.status.usable
+    assert abs(second.u[0, 2] - first.u[0, 2]) > 10.0  # 4 kg heavier robot: more vertical force
+
+
+def test_runtime_binding_needs_no_casadi():
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['casadi'] = None; "
+            "from stepmpc.runtime.lmpc import LmpcSolver; s = LmpcSolver(); print(s.horizon)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == str(load_config().lmpc.horizon)
