@@ -1,0 +1,53 @@
+"""Command `stepmpc runtime`: the controller process on the Zenoh link."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from stepmpc.config import ConfigError, load_config
+from stepmpc.messages import VelocityCommand
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from .stepping import STRATEGIES
+
+    runtime = subparsers.add_parser("runtime", help="run the walking controller against the hardware link")
+    runtime.add_argument("--controller", choices=STRATEGIES, default="lmpc",
+                         help="stepping strategy (default lmpc; cp-* are the paper's capture-point baselines)")
+    runtime.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
+                         help="Zenoh endpoint of the hardware, e.g. tcp/127.0.0.1:7447 (default: [link] connect)")
+    runtime.add_argument("--forward", type=float, default=None, metavar="M_PER_S",
+                         help="fixed forward velocity command, m/s (default: the scenario's command key)")
+    runtime.add_argument("--lateral", type=float, default=0.0, metavar="M_PER_S",
+                         help="with --forward: lateral velocity, m/s, positive left")
+    runtime.add_argument("--yaw-rate", type=float, default=0.0, metavar="RAD_PER_S",
+                         help="with --forward: yaw rate, rad/s, positive counter-clockwise")
+    runtime.add_argument("--log", metavar="PATH", default=None, help="runtime log (.npz; default: none)")
+    runtime.set_defaults(func=run_runtime)
+
+
+def fixed_velocity(args) -> VelocityCommand | None:
+    """The velocity command fixed on the command line, or None to follow the command key."""
+    if args.forward is None:
+        if args.lateral or args.yaw_rate:
+            raise ConfigError("command line", "--lateral/--yaw-rate", "need --forward (use --forward 0)")
+        return None
+    for flag, value in (("--forward", args.forward), ("--lateral", args.lateral), ("--yaw-rate", args.yaw_rate)):
+        if not math.isfinite(value):
+            raise ConfigError("command line", flag, f"must be finite (got {value})")
+    return VelocityCommand(forward=args.forward, lateral=args.lateral, yaw_rate=args.yaw_rate)
+
+
+def run_runtime(args) -> int:
+    from .node import serve
+
+    config = load_config(args.config)
+    velocity = fixed_velocity(args)
+    print(f"stepmpc runtime: controller {args.controller}, velocity "
+          f"{'from the command key' if velocity is None else velocity}", flush=True)
+    stats = serve(config, args.controller, args.connect, velocity, args.log)
+    print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
+                      "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
+    return 1 if stats.disarmed_unhealthy else 0

@@ -1,0 +1,155 @@
+"""The controller process on the Zenoh link (`stepmpc runtime`).
+
+It sees the robot only through `stepmpc.link.HardwareClient`: sensor packets in, joint commands
+and arm requests out, the velocity command from its key (or a fixed one from the command line).
+It never imports the emulator or PyBullet: against the real robot it runs unchanged.
+
+Health and the watchdog. The node arms the drives once its first packet is in, and answers every
+packet with one command. It stops answering, and disarms, when the controller is unhealthy
+(`max_consecutive_failures` TSC failures in a row, or a non-finite command): the hardware's
+watchdog then puts the joints in damping. If the watchdog trips while the controller is healthy
+(a stall of this process, say), the node re-arms and counts it.
+
+The node ends when no sensor packet has come for `idle_timeout` s (the hardware stopped), or on
+SIGINT/SIGTERM, and writes its log: per answered packet, the estimate and the compute times.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stepmpc.link import HardwareClient
+from stepmpc.messages import ArmAction, DriveMode, MessageError, VelocityCommand
+
+from .controller import Controller
+
+
+@dataclass
+class RuntimeStats:
+    """What the session summary takes from the runtime (times in microseconds)."""
+
+    answered: int = 0
+    rejected_packets: int = 0  # packets that could not be decoded, or the controller refused
+    rearms: int = 0
+    disarmed_unhealthy: bool = False
+    tick_us: list[float] = field(default_factory=list)  # whole controller step
+
+
+class RuntimeNode:
+    """The controller behind a HardwareClient. `velocity` fixes the command (else: its key)."""
+
+    def __init__(self, config, strategy: str, connect: list[str] | None = None,
+                 velocity: VelocityCommand | None = None, idle_timeout: float = 3.0,
+                 max_consecutive_failures: int = 50):
+        self.config = config
+        self.controller = Controller(config, strategy)
+        self.client = HardwareClient(config.hardware.link, connect)
+        self.fixed_velocity = velocity
+        self.idle_timeout = idle_timeout
+        self.max_consecutive_failures = max_consecutive_failures
+        self.stats = RuntimeStats()
+        self.rows: dict[str, list[np.ndarray]] = {}
+        self._stop = False
+
+    def request_stop(self, *_args) -> None:
+        self._stop = True
+
+    def _velocity(self) -> VelocityCommand:
+        if self.fixed_velocity is not None:
+            return self.fixed_velocity
+        return self.client.get("velocity") or VelocityCommand()
+
+    def _healthy(self, failures_before: int, command) -> bool:
+        counters = self.controller.counters
+        self._consecutive = (self._consecutive + 1) if counters.qp_failures > failures_before else 0
+        finite = all(np.all(np.isfinite(v)) for v in (command.tau_ff, command.qd_des, command.kd))
+        return finite and self._consecutive < self.max_consecutive_failures
+
+    def run(self) -> RuntimeStats:
+        """Serve packets until the hardware goes quiet or a stop is requested."""
+        self._consecutive = 0
+        armed_once = False
+        while not self._stop:
+            try:
+                packet = self.client.next_packet(timeout=self.idle_timeout)
+            except TimeoutError:
+                break
+            except MessageError:
+                self.stats.rejected_packets += 1
+                continue
+            if not armed_once or (packet.drive_mode == DriveMode.DAMPING and not self.stats.disarmed_unhealthy):
+                self.client.arm(ArmAction.ARM)
+                self.stats.rearms += int(armed_once)
+                armed_once = True
+            failures_before = self.controller.counters.qp_failures
+            start = time.perf_counter_ns()
+            command = self.controller.step(packet, self._velocity())
+            self.stats.tick_us.append((time.perf_counter_ns() - start) * 1e-3)
+            if not self._healthy(failures_before, command):
+                self.client.arm(ArmAction.DISARM)
+                self.stats.disarmed_unhealthy = True
+                break
+            self.client.send(command)
+            self.stats.answered += 1
+            self._record(packet)
+        self.stats.rejected_packets += self.controller.counters.rejected_packets
+        return self.stats
+
+    def _record(self, packet) -> None:
+        state = self.controller.state
+        if state is None:
+            return
+        target = self.controller.step_target
+        row = {"seq": packet.seq, "hw_time": packet.hw_time, "com_position": state.com,
+               "com_velocity": state.com_velocity, "rotation": state.rotation,
+               "gait_frequency_scale": self.controller.k,
+               "step_target": np.full(3, np.nan) if target is None else target}
+        for name, value in row.items():
+            self.rows.setdefault(name, []).append(np.array(value, dtype=float))
+
+    def log_arrays(self) -> dict[str, np.ndarray]:
+        """The runtime's log streams (see `write_log`)."""
+        counters = self.controller.counters
+        arrays = {f"estimate/{name}": np.array(values) for name, values in self.rows.items()}
+        if "estimate/seq" in arrays:
+            arrays["estimate/seq"] = arrays["estimate/seq"].astype(np.int64)
+        arrays.update({"timing/tick_us": np.array(self.stats.tick_us), "timing/tsc_us": np.array(counters.tsc_us),
+                       "timing/lmpc_solve_us": np.array(counters.lmpc_solve_us)})
+        return arrays
+
+    def write_log(self, path) -> None:
+        """Write the runtime log, a NumPy .npz: estimate/* one row per answered packet (seq,
+        hw_time s, com_position m world, com_velocity m/s world, rotation base->world,
+        gait_frequency_scale K of eq. 15, step_target: the planned step of the swing foot, m
+        world, NaN when none), timing/* compute samples in microseconds, and meta (JSON:
+        strategy, counters)."""
+        import json
+
+        counters = self.controller.counters
+        meta = {"strategy": self.controller.strategy, "answered": self.stats.answered,
+                "rejected_packets": self.stats.rejected_packets, "rearms": self.stats.rearms,
+                "disarmed_unhealthy": self.stats.disarmed_unhealthy, "qp_failures": counters.qp_failures,
+                "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns}
+        np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def serve(config, strategy: str, connect=None, velocity=None, log_path=None) -> RuntimeStats:
+    """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`."""
+    node = RuntimeNode(config, strategy, connect, velocity)
+    previous = {sig: signal.signal(sig, node.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stats = node.run()
+        if log_path:
+            node.write_log(log_path)
+        return stats
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        node.close()
