@@ -63,11 +63,11 @@ class PythonLmpc:
         values = self.functions.qp_data(p)
         self._osqp.update(q=values[1].full().ravel(), l=values[3].full().ravel(), u=values[4].full().ravel(),
                           Px=np.asarray(values[0].nonzeros()), Ax=np.asarray(values[2].nonzeros()))
-        return self._osqp.solve()
+        return self._osqp.solve(raise_error=False)
 
     def solve_qp(self, qp: QpData):
         self._osqp.update(q=qp.q, l=qp.l, u=qp.u, Px=qp.P.data, Ax=qp.A.data)
-        return self._osqp.solve()
+        return self._osqp.solve(raise_error=False)
 
 
 class ProxsuiteSolver:

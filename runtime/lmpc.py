@@ -195,6 +195,11 @@ class LmpcSolver:
             raise ValueError("LMPC parameters refused by the C checks")
         return {k: v.copy() for k, v in self._qp.items()}
 
+    def qp_solution(self) -> np.ndarray:
+        """The last QP solution in the QP's own (scaled) variables, for parity checks; the
+        physical plan is `z_scale * qp_solution()` (see lmpc_layout)."""
+        return self._z.copy()
+
     def srb_dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """xdot = f(x, u) of eq. (3), from the generated C."""
         xdot = np.zeros(N_STATE)

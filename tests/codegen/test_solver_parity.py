@@ -19,7 +19,7 @@ def solved(config, functions, solver, vectors):
     for p in vectors:
         sol = solver.solve_vector(p)
         qp = reference.qp_data(p)
-        out.append((p, sol, solver._z.copy(), reference.solve_qp(qp).x, peer.solve(qp), qp))
+        out.append((p, sol, solver.qp_solution(), reference.solve_qp(qp).x, peer.solve(qp), qp))
     return out
 
 
