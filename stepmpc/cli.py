@@ -18,6 +18,8 @@ COMMAND_MODULES = [
     "stepmpc.commands",
     "stepmpc.codegen.cli",
     "stepmpc.sim.cli",
+    "stepmpc.runtime.cli",
+    "stepmpc.session",
 ]
 
 

@@ -50,13 +50,22 @@ def yaw_rad(rotation: np.ndarray) -> np.ndarray:
     return np.arctan2(rotation[..., 1, 0], rotation[..., 0, 0])
 
 
-def touchdowns(contact: np.ndarray) -> list[tuple[int, int]]:
-    """(tick index, side 0 left / 1 right) of every rising edge of a foot's contact flag."""
+def touchdowns(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05) -> list[tuple[int, int]]:
+    """(tick index, side 0 left / 1 right) of every touchdown: a rising edge of a foot's contact
+    flag after at least `min_swing_s` seconds in the air (a flicker, or the first settling on the
+    ground, is no step)."""
     flags = np.asarray(contact) > 0.5
-    rising = flags[1:] & ~flags[:-1]
-    ticks, sides = np.nonzero(rising)
-    order = np.argsort(ticks, kind="stable")
-    return [(int(ticks[i]) + 1, int(sides[i])) for i in order]
+    events = []
+    for side in range(flags.shape[1]):
+        lift_off = None
+        for tick, touching in enumerate(flags[:, side]):
+            if touching:
+                if lift_off is not None and time[tick] - lift_off >= min_swing_s:
+                    events.append((tick, side))
+                lift_off = None
+            elif lift_off is None and tick > 0:
+                lift_off = time[tick]
+    return sorted(events)
 
 
 def forward_window(time: np.ndarray, commanded_forward: np.ndarray) -> np.ndarray:
@@ -105,7 +114,7 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         "mean_forward_velocity": mean_forward,
         "commanded_forward_velocity": commanded_forward,
         "max_tilt_deg": float(np.max(tilt_deg(rotation))) if time.size else 0.0,
-        "steps": len(touchdowns(truth["contact"])),
+        "steps": len(touchdowns(time, truth["contact"])),
         "lmpc_solve_us": _stats([]),
         "tsc_us": _stats([]),
         "runtime_tick_us": _stats([]),

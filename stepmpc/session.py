@@ -1,0 +1,175 @@
+"""`stepmpc session`: the emulator and the runtime as two processes linked over Zenoh.
+
+The session picks a free loopback endpoint, starts `stepmpc sim` (listening there) and
+`stepmpc runtime` (connecting there), shows progress from the emulator's tools-only ground-truth
+key, and stops both cleanly: when the emulator ends the scenario (its duration or a fall), when
+either process dies, or on Ctrl-C. It then writes into the output directory:
+
+    emulator.npz   the emulator's session log (stepmpc.sim.log)
+    runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
+    summary.json   the figures of stepmpc.summary
+    *.png          plots (stepmpc.plots)
+    sim.out, runtime.out   each process's own output
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+STOP_GRACE_S = 10.0  # s a process gets to exit after SIGINT before it is killed
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from stepmpc.runtime.stepping import STRATEGIES
+
+    session = subparsers.add_parser("session", help="run a scenario: emulator and runtime linked over Zenoh")
+    session.add_argument("--scenario", default="default", metavar="NAME",
+                         help="config/scenarios/NAME.toml or a path (default: default)")
+    session.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
+    session.add_argument("--gui", action="store_true", help="open the emulator's PyBullet window")
+    session.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
+    session.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
+    session.add_argument("--duration", type=float, default=None, metavar="S",
+                         help="seconds to run (default: the scenario's)")
+    session.add_argument("--oracle", action="store_true", help="emulator also publishes noisy base state (comparison)")
+    session.add_argument("--out", metavar="DIR", default=None, help="output directory (default: sessions/SCENARIO-CONTROLLER-sSEED)")
+    session.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    session.add_argument("--quiet", action="store_true", help="no progress display")
+    session.set_defaults(func=run_session_command)
+
+
+def _stepmpc(config_dir: str | None, *args: str) -> list[str]:
+    command = [sys.executable, "-m", "stepmpc.cli"]
+    if config_dir:
+        command += ["--config", str(config_dir)]
+    return command + list(args)
+
+
+class _Progress:
+    """A one-line progress display fed by the ground-truth key (tools only)."""
+
+    def __init__(self, link, endpoint: str, duration: float, stream):
+        from stepmpc.link import keys, open_session, subscribe
+        from stepmpc.messages import GroundTruth, decode
+
+        self.duration, self.stream = duration, stream
+        self.latest = None
+        self.session = open_session("peer", (), [endpoint])
+        robot_id = link.robot_id
+
+        def keep(data: bytes) -> None:
+            try:
+                self.latest = decode(GroundTruth, data, robot_id)
+            except ValueError:
+                pass
+
+        self.subscriber = subscribe(self.session, keys(robot_id).ground_truth, keep)
+
+    def show(self) -> None:
+        truth = self.latest
+        if truth is None or self.stream is None:
+            return
+        x, y, z = truth.base_position
+        vx, vy, _ = truth.com_velocity
+        print(f"\r  t {truth.hw_time:6.2f}/{self.duration:.1f} s   base x {x:6.2f} y {y:6.2f} z {z:5.3f} m   "
+              f"CoM velocity {vx:5.2f} {vy:5.2f} m/s", end="", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self.subscriber.undeclare()
+        self.session.close()
+        if self.stream is not None and self.latest is not None:
+            print(file=self.stream)
+
+
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
+                gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
+                config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
+    """Run one session (see module docstring) and return its summary."""
+    from stepmpc.config import load_config
+    from stepmpc.config.scenario import load_scenario
+    from stepmpc.link import free_tcp_endpoint
+    from stepmpc.sim.log import read_log
+    from stepmpc.summary import summarize, write_summary
+
+    config = load_config(config_dir)
+    loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
+    if duration is not None and not duration > 0:
+        raise ValueError(f"--duration must be > 0 s (got {duration})")
+    out = Path(out_dir or Path("sessions") / f"{loaded.name}-{controller}-s{seed}")
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("emulator.npz", "runtime.npz", "summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    endpoint = free_tcp_endpoint()
+    sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
+                "--listen", endpoint]
+    sim_args += ["--gui"] * gui + ["--realtime"] * realtime + ["--oracle"] * oracle
+    if duration is not None:
+        sim_args += ["--duration", str(duration)]
+    runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz")]
+    start = time.perf_counter()
+    with open(out / "sim.out", "w") as sim_out, open(out / "runtime.out", "w") as runtime_out:
+        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT)
+        runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out,
+                                   stderr=subprocess.STDOUT)
+        watcher = None
+        try:
+            watcher = _Progress(config.hardware.link, endpoint, duration or loaded.duration, progress)
+            while sim.poll() is None and runtime.poll() is None:
+                watcher.show()
+                time.sleep(0.25)
+            # The runtime ends by itself once the emulator goes quiet; a runtime that ended first
+            # (crashed, or disarmed as unhealthy) leaves the emulator to its watchdog: stop it.
+            if sim.poll() is None:
+                time.sleep(0.5)
+                _stop(sim)
+        except KeyboardInterrupt:
+            _stop(sim)
+            _stop(runtime)
+            raise
+        finally:
+            _stop(runtime)
+            _stop(sim)
+            if watcher is not None:
+                watcher.close()
+    wall = time.perf_counter() - start
+    if not (out / "emulator.npz").exists():
+        raise RuntimeError(f"the emulator left no log (exit code {sim.returncode}); see {out / 'sim.out'}")
+    emulator_log = read_log(out / "emulator.npz")
+    runtime_log = None
+    if (out / "runtime.npz").exists():
+        with np.load(out / "runtime.npz", allow_pickle=False) as data:
+            runtime_log = {name: data[name] for name in data.files}
+    summary = summarize(emulator_log, runtime_log, controller, wall)
+    summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
+    write_summary(summary, out / "summary.json")
+    if plots:
+        from stepmpc.plots import session_plots
+
+        session_plots(out, config)
+    return summary
+
+
+def run_session_command(args) -> int:
+    summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
+                          args.duration, args.oracle, args.config, plots=not args.no_plots,
+                          progress=None if args.quiet else sys.stderr)
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["survived"] else 1
