@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
+import signal
 import sys
 
 from .config import ConfigError
@@ -30,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--config", metavar="DIR", default=None,
                         help="configuration directory (default: $STEPMPC_CONFIG or the repository's config/)")
+    parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="overrides",
+                        help="override a configuration value (TOML syntax, repeatable), e.g. "
+                             "--set gait.adaptive_frequency.enabled=false; processes a session starts inherit it")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module_name in COMMAND_MODULES:
         importlib.import_module(module_name).register(subparsers)
@@ -48,9 +53,17 @@ def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubPar
 
 
 def main(argv: list[str] | None = None) -> int:
+    if hasattr(signal, "SIGPIPE"):
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `stepmpc ... | head` ends quietly
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.overrides:
+            from .config import OVERRIDES_ENV, active_overrides, parse_override
+
+            for text in args.overrides:
+                parse_override(text)
+            os.environ[OVERRIDES_ENV] = json.dumps(active_overrides() + args.overrides)
         return int(args.func(args) or 0)
     except ConfigError as err:
         print(f"stepmpc: configuration error: {err}", file=sys.stderr)

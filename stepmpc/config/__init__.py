@@ -3,16 +3,25 @@
 `load_config()` reads every section from the config directory (default: the repository's
 `config/`, or `$STEPMPC_CONFIG`) into typed, validated dataclasses; see `loader` for the rules.
 Each process loads only what it needs with `load_section(name)`.
+
+Layers: the files of the config directory, then overrides `SECTION.KEY[.KEY...]=VALUE` (VALUE in
+TOML syntax, e.g. `gait.stance_duration=0.3`, `robot.link[0].mass=9.0`, `lmpc.solver="x"`), from
+the `overrides` argument or else from `$STEPMPC_SET` (a JSON list of such strings, which is how
+`stepmpc --set` reaches the processes a session starts). Overridden values are validated like
+the files' own.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import re
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .loader import ConfigError, build_section, load_section as _load_file, read_toml, to_plain
+from .loader import ConfigError, build_section, read_toml, to_plain
 from .estimator import EstimatorConfig
 from .gait import GaitConfig
 from .hardware import HardwareConfig
@@ -41,12 +50,82 @@ def config_dir(override: str | os.PathLike | None = None) -> Path:
     return Path(env) if env else REPO_ROOT / "config"
 
 
-def load_section(name: str, directory: str | os.PathLike | None = None) -> Any:
-    """Load one named section (see SECTIONS) from the config directory."""
+OVERRIDES_ENV = "STEPMPC_SET"
+_PATH_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+
+
+def parse_override(text: str) -> tuple[str, list[str | int], Any]:
+    """`SECTION.KEY[.KEY...]=VALUE` -> (section, path of keys and list indices, value)."""
+    source = f"override {text!r}"
+    if "=" not in text:
+        raise ConfigError(source, "(override)", "must be SECTION.KEY=VALUE")
+    dotted, raw = (part.strip() for part in text.split("=", 1))
+    parts = dotted.split(".")
+    if len(parts) < 2 or parts[0] not in SECTIONS:
+        raise ConfigError(source, dotted, f"must start with a section ({', '.join(SECTIONS)}) and name a key")
+    path: list[str | int] = []
+    for part in parts[1:]:
+        match = _PATH_PART.match(part)
+        if not match:
+            raise ConfigError(source, dotted, f"bad key {part!r}")
+        path.append(match.group(1))
+        if match.group(2) is not None:
+            path.append(int(match.group(2)))
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ConfigError(source, dotted, f"value {raw!r} is not TOML (quote strings: \"text\")") from None
+    return parts[0], path, value
+
+
+def _apply(data: dict, path: list[str | int], value: Any, source: str) -> None:
+    node: Any = data
+    for position, key in enumerate(path[:-1]):
+        following = path[position + 1]
+        if isinstance(key, int):
+            if not isinstance(node, list) or key >= len(node):
+                raise ConfigError(source, str(key), "index out of range")
+            node = node[key]
+        else:
+            node = node.setdefault(key, [] if isinstance(following, int) else {})
+    last = path[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(source, str(last), "index out of range")
+    node[last] = value
+
+
+def active_overrides(overrides: list[str] | None = None) -> list[str]:
+    """The overrides in force: `overrides`, else those of $STEPMPC_SET."""
+    if overrides is not None:
+        return list(overrides)
+    env = os.environ.get(OVERRIDES_ENV)
+    if not env:
+        return []
+    try:
+        values = json.loads(env)
+    except json.JSONDecodeError:
+        raise ConfigError(f"${OVERRIDES_ENV}", "(environment)", "must be a JSON list of SECTION.KEY=VALUE") from None
+    if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
+        raise ConfigError(f"${OVERRIDES_ENV}", "(environment)", "must be a JSON list of strings")
+    return values
+
+
+def load_section(name: str, directory: str | os.PathLike | None = None, overrides: list[str] | None = None) -> Any:
+    """Load one named section (see SECTIONS) from the config directory, with overrides."""
     if name not in SECTIONS:
         raise ConfigError(str(config_dir(directory)), name, f"unknown section (known: {', '.join(SECTIONS)})")
     file_name, cls = SECTIONS[name]
-    return _load_file(cls, config_dir(directory) / file_name)
+    path = config_dir(directory) / file_name
+    data = read_toml(path)
+    applied = []
+    for text in active_overrides(overrides):
+        section, keys, value = parse_override(text)
+        if section == name:
+            _apply(data, keys, value, f"override {text!r}")
+            applied.append(text)
+    source = str(path) + (f" (with {', '.join(applied)})" if applied else "")
+    return build_section(cls, data, source)
 
 
 @dataclass(frozen=True)
@@ -65,14 +144,17 @@ class Config:
             raise AttributeError(name) from None
 
 
-def load_config(directory: str | os.PathLike | None = None) -> Config:
-    """Load and validate every section from the config directory."""
-    return Config({name: load_section(name, directory) for name in SECTIONS})
+def load_config(directory: str | os.PathLike | None = None, overrides: list[str] | None = None) -> Config:
+    """Load and validate every section from the config directory, with overrides."""
+    for text in active_overrides(overrides):
+        parse_override(text)  # a malformed override is refused even if its section is not loaded
+    return Config({name: load_section(name, directory, overrides) for name in SECTIONS})
 
 
 __all__ = [
     "Config",
     "ConfigError",
+    "OVERRIDES_ENV",
     "REPO_ROOT",
     "SECTIONS",
     "build_section",

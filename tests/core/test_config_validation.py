@@ -102,3 +102,36 @@ def test_every_shipped_file_parses():
     for path in sorted((REPO_ROOT / "config").rglob("*.toml")):
         with path.open("rb") as stream:
             tomllib.load(stream)
+
+
+def test_override_changes_a_value_and_is_validated():
+    config = load_config(overrides=["robot.foot.toe_length=0.12", "robot.link[0].mass=9.0"])
+    assert config.robot.foot.toe_length == 0.12
+    assert config.robot.link("torso").mass == 9.0
+    with pytest.raises(ConfigError, match=r"with robot.foot.toe_length=-1.*must be >= 0"):
+        load_config(overrides=["robot.foot.toe_length=-1"])
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("robot.foot.toe_length", "SECTION.KEY=VALUE"),
+    ("nosection.key=1", "must start with a section"),
+    ("robot.foot.toe_length=abc", "is not TOML"),
+    ("robot.link[99].mass=1.0", "index out of range"),
+    ("robot.foot.toe_lenght=0.1", "unknown key"),
+])
+def test_bad_overrides_are_refused(text, reason):
+    with pytest.raises(ConfigError, match=reason):
+        load_config(overrides=[text])
+
+
+def test_cli_set_reaches_the_environment_for_child_processes(monkeypatch, capsys):
+    import json
+    import os
+
+    from stepmpc.cli import main
+    from stepmpc.config import OVERRIDES_ENV
+
+    monkeypatch.setenv(OVERRIDES_ENV, "[]")  # restored after the test
+    assert main(["--set", "robot.foot.toe_length=0.11", "config", "show", "robot"]) == 0
+    assert json.loads(capsys.readouterr().out)["robot"]["foot"]["toe_length"] == 0.11
+    assert json.loads(os.environ[OVERRIDES_ENV]) == ["robot.foot.toe_length=0.11"]
