@@ -1,0 +1,66 @@
+"""One push session as a campaign job: its parameters, its key, and the worker that runs it.
+
+A job's parameters are plain JSON (so a job list can be shipped to another machine): controller,
+push impulse (N s) and direction, seed, AGF on/off, the base scenario, the simulated duration (s),
+the config directory and the configuration overrides in force when the campaign was made. The
+worker writes the job's scenario TOML under `<campaign>/scenarios/`, runs `stepmpc session` into
+`<campaign>/sessions/<key>/` and returns the push-recovery figures (experiments.metrics).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .campaign import Job
+
+# AGF (Ding et al. 2022, eq. (15)) off: the gait frequency scale K pinned to its nominal 1.
+AGF_OFF = ["gait.adaptive_frequency.k_min=1.0", "gait.adaptive_frequency.k_max=1.0"]
+AGF_CHOICES = {"on": ("on",), "off": ("off",), "both": ("on", "off")}
+
+
+def agf_overrides(agf: str) -> list[str]:
+    """Config overrides for AGF `on` (none: the config's own) or `off`."""
+    if agf not in ("on", "off"):
+        raise ValueError(f"agf must be 'on' or 'off' (got {agf!r})")
+    return [] if agf == "on" else list(AGF_OFF)
+
+
+def job_key(controller: str, direction: str, impulse: float, agf: str, seed: int) -> str:
+    return f"{controller}-{direction}-{impulse:g}Ns-agf{agf}-s{seed}"
+
+
+def push_job(controller: str, direction: str, impulse: float, agf: str, seed: int, base: Path,
+             sim_duration: float | None, config_dir: str | None, overrides: list[str]) -> Job:
+    """A push session job (see module docstring); `overrides` are the user's --set values."""
+    agf_overrides(agf)  # refuse a bad value when the job is made, not when it runs
+    return Job(job_key(controller, direction, impulse, agf, seed), {
+        "controller": controller, "direction": direction, "impulse": float(impulse), "agf": agf,
+        "seed": int(seed), "base": str(base), "sim_duration": sim_duration,
+        "config_dir": config_dir, "overrides": list(overrides),
+    })
+
+
+def session_dir(out_dir: Path, key: str) -> Path:
+    return Path(out_dir) / "sessions" / key
+
+
+def run_push_job(job: Job, out_dir: Path) -> dict:
+    """Campaign worker: run one push session, return its figures (experiments.metrics)."""
+    from stepmpc.config import OVERRIDES_ENV, load_config
+    from stepmpc.session import run_session
+
+    from .metrics import session_metrics
+    from .pushes import write_push_scenario
+
+    p = job.params
+    overrides = p["overrides"] + agf_overrides(p["agf"])
+    # The session's two processes read the overrides from the environment (stepmpc --set's way).
+    os.environ[OVERRIDES_ENV] = json.dumps(overrides)
+    scenario = write_push_scenario(Path(out_dir) / "scenarios" / f"{job.key}.toml", Path(p["base"]),
+                                   p["impulse"], p["direction"], sim_duration=p["sim_duration"])
+    directory = session_dir(out_dir, job.key)
+    run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],
+                plots=False, progress=None)
+    return session_metrics(directory, load_config(p["config_dir"], overrides))

@@ -1,0 +1,111 @@
+"""Push-recovery figures of one session directory (emulator.npz, runtime.npz, summary.json).
+
+All from the ground truth except the planned step (the runtime's log). Units SI: distances in m,
+times in s, angles in degrees (`_deg`); world frame x forward, y left, z up.
+
+    survived, fall_time        the emulator's verdict (stepmpc.summary)
+    max_pitch_deg              largest |torso pitch| over the session
+    largest_step_m             largest horizontal distance from the stance sole (midpoint of heel
+                               and toe) to the new sole at a touchdown after the push started
+    max_planned_step_m         largest |planned step - CoM| (horizontal) after the push started
+    steps_after_push           touchdowns after the push started
+    steps_to_rest              the same, if the robot came to rest (CoM speed below the gait's
+                               rest speed, no touchdown, over the last REST_WINDOW_S); else None
+    step_time_mean_s, step_time_min_s   touchdown-to-touchdown intervals after the push
+    max_gait_frequency_scale   largest K of eq. (15) (Ding et al. 2022) in the runtime's log
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from stepmpc.model import SIDES, RobotModel
+from stepmpc.plots import footsteps
+from stepmpc.summary import pitch_deg, quat_to_matrix
+
+REST_WINDOW_S = 0.5  # s of stillness at the end of a session that count as "at rest"
+
+
+def push_interval(truth: dict[str, np.ndarray]) -> tuple[float, float] | None:
+    """(start, end) in s of the ticks with a non-zero push force, or None."""
+    pushed = np.flatnonzero(np.linalg.norm(truth["push_force"], axis=1) > 0.0)
+    if pushed.size == 0:
+        return None
+    time = truth["hw_time"]
+    return float(time[pushed[0]]), float(time[pushed[-1]])
+
+
+def sole_midpoints(steps: list[dict]) -> list[np.ndarray]:
+    return [0.5 * (step["heel"] + step["toe"]) for step in steps]
+
+
+def initial_soles(truth: dict[str, np.ndarray], model: RobotModel) -> dict[str, np.ndarray]:
+    """Sole midpoint of each foot at the first tick, m, world."""
+    q = model.configuration(truth["joint_position"][0], truth["base_position"][0], truth["base_quat_xyzw"][0])
+    points = model.contact_points_in_world(q)
+    return {side: 0.5 * (points[f"{side}_heel"] + points[f"{side}_toe"]) for side in SIDES}
+
+
+def step_lengths(truth: dict[str, np.ndarray], steps: list[dict], model: RobotModel) -> list[float]:
+    """For each touchdown, the horizontal distance (m) from the other foot's sole, where that foot
+    last landed (or stood at the start), to the new sole."""
+    last = initial_soles(truth, model)
+    lengths = []
+    for step, sole in zip(steps, sole_midpoints(steps)):
+        other = SIDES[1 - SIDES.index(step["side"])]
+        lengths.append(float(np.linalg.norm(sole[:2] - last[other][:2])))
+        last[step["side"]] = sole
+    return lengths
+
+
+def session_metrics(session_dir: Path, config) -> dict:
+    """The figures of the module docstring for one session directory."""
+    from stepmpc.sim.log import read_log
+
+    session_dir = Path(session_dir)
+    summary = json.loads((session_dir / "summary.json").read_text())
+    truth = read_log(session_dir / "emulator.npz")["truth"]
+    time = truth["hw_time"]
+    model = RobotModel(config.robot)
+    steps = footsteps(truth, config)
+    lengths = step_lengths(truth, steps, model)
+    interval = push_interval(truth)
+    push_start = interval[0] if interval else 0.0
+    after = [i for i, step in enumerate(steps) if step["time"] >= push_start]
+    times_after = np.array([steps[i]["time"] for i in after])
+    intervals = np.diff(np.concatenate([[push_start], times_after])) if after else np.array([])
+    speed = np.linalg.norm(truth["com_velocity"][:, :2], axis=1)
+    tail = time >= time[-1] - REST_WINDOW_S
+    at_rest = (summary["survived"] and bool(np.all(speed[tail] < config.gait.rest_speed))
+               and not any(t >= time[-1] - REST_WINDOW_S for t in times_after))
+    metrics = {
+        "survived": bool(summary["survived"]),
+        "fall_time": summary.get("fall_time"),
+        "duration_s": summary["duration_s"],
+        "push_interval_s": interval,
+        "max_pitch_deg": float(np.max(np.abs(pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))))),
+        "largest_step_m": max((lengths[i] for i in after), default=0.0),
+        "steps_after_push": len(after),
+        "steps_to_rest": len(after) if at_rest else None,
+        "step_time_mean_s": float(np.mean(intervals[1:])) if intervals.size > 1 else None,
+        "step_time_min_s": float(np.min(intervals[1:])) if intervals.size > 1 else None,
+        "max_planned_step_m": None,
+        "max_gait_frequency_scale": None,
+        "qp_failures": summary.get("qp_failures"),
+        "lmpc_failures": summary.get("lmpc_failures"),
+        "realtime_factor": summary.get("realtime_factor"),
+    }
+    runtime_path = session_dir / "runtime.npz"
+    if runtime_path.exists():
+        with np.load(runtime_path, allow_pickle=False) as data:
+            if "estimate/step_target" in data.files:
+                window = data["estimate/hw_time"] >= push_start
+                planned = data["estimate/step_target"][window, :2] - data["estimate/com_position"][window, :2]
+                norms = np.linalg.norm(planned, axis=1)
+                norms = norms[np.isfinite(norms)]
+                metrics["max_planned_step_m"] = float(norms.max()) if norms.size else None
+                metrics["max_gait_frequency_scale"] = float(np.max(data["estimate/gait_frequency_scale"]))
+    return metrics
