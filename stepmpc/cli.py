@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "stepmpc.sim.cli",
     "stepmpc.runtime.cli",
     "stepmpc.session",
+    "stepmpc.experiments.cli",
 ]
 
 

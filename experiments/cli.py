@@ -1,0 +1,141 @@
+"""Commands `stepmpc experiment push-comparison`, `stepmpc experiment push-sweep` and
+`stepmpc report DIR...`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+    return value
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    return tuple(_positive_float(part) for part in text.split(","))
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
+
+
+def _shard(text: str) -> tuple[int, int]:
+    try:
+        index, count = (int(part) for part in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected I/N, e.g. 0/3") from None
+    if not 0 <= index < count:
+        raise argparse.ArgumentTypeError(f"shard {text}: need 0 <= I < N")
+    return index, count
+
+
+def _choices_list(choices):
+    def parse(text: str) -> tuple[str, ...]:
+        values = tuple(text.split(","))
+        bad = [v for v in values if v not in choices]
+        if bad:
+            raise argparse.ArgumentTypeError(f"unknown {', '.join(bad)} (choose from {', '.join(choices)})")
+        return values
+    return parse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from stepmpc.runtime.stepping import STRATEGIES
+
+    from .jobs import AGF_CHOICES
+    from .pushes import DIRECTIONS
+    from .sweep import DEFAULT_IMPULSES, DEFAULT_SEEDS
+
+    experiment = subparsers.add_parser("experiment", help="the paper's experiments, reproducible (sessions in a pool)")
+    group = experiment.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+
+    def common(parser, default_out: str, default_duration: float | None) -> None:
+        parser.add_argument("--out", metavar="DIR", default=default_out, help=f"output directory (default {default_out})")
+        parser.add_argument("--controllers", type=_choices_list(STRATEGIES), default=STRATEGIES, metavar="LIST",
+                            help=f"comma-separated, from {', '.join(STRATEGIES)} (default: all)")
+        parser.add_argument("--agf", choices=tuple(AGF_CHOICES), default="on",
+                            help="adaptive gait frequency, eq. (15): on, off (K pinned to 1) or both (default on)")
+        parser.add_argument("--base", default="push", metavar="SCENARIO",
+                            help="base scenario whose push is replaced (name or path; default push)")
+        parser.add_argument("--sim-duration", type=_positive_float, default=default_duration, metavar="S",
+                            help="simulated seconds per session (default: " +
+                            (f"{default_duration:g})" if default_duration else "the base scenario's)"))
+        parser.add_argument("--processes", type=int, default=None, metavar="N",
+                            help="sessions in parallel (default: one per core)")
+        parser.add_argument("--no-clips", action="store_true", help="skip the GIF clips")
+        parser.add_argument("--quiet", action="store_true", help="no progress display")
+
+    comparison = group.add_parser("push-comparison", help="Fig. 2: 28 N s forward push while standing, per controller")
+    common(comparison, "experiments-out/push-comparison", None)
+    comparison.add_argument("--seed", type=int, default=0, help="seed of the sessions (default 0)")
+    comparison.add_argument("--no-escalation", action="store_true",
+                            help="do not push survivors harder to find where they fall")
+    comparison.set_defaults(func=run_comparison_command)
+
+    sweep = group.add_parser("push-sweep", help="largest impulse survived per controller and direction")
+    common(sweep, "experiments-out/push-sweep", 3.5)
+    sweep.add_argument("--impulses", type=_float_list, default=DEFAULT_IMPULSES, metavar="LIST",
+                       help="N s, comma-separated (default " + ",".join(f"{j:g}" for j in DEFAULT_IMPULSES) + ")")
+    sweep.add_argument("--directions", type=_choices_list(tuple(DIRECTIONS)), default=tuple(DIRECTIONS),
+                       metavar="LIST", help=f"comma-separated, from {', '.join(DIRECTIONS)} (default: all)")
+    sweep.add_argument("--seeds", type=_int_list, default=DEFAULT_SEEDS, metavar="LIST",
+                       help="comma-separated (default " + ",".join(map(str, DEFAULT_SEEDS)) + ")")
+    sweep.add_argument("--shard", type=_shard, default=None, metavar="I/N",
+                       help="run only every N-th job from the I-th (spread a sweep over machines)")
+    sweep.set_defaults(func=run_sweep_command)
+
+    report = subparsers.add_parser("report", help="gather experiment directories into one Markdown report")
+    report.add_argument("dirs", nargs="+", metavar="DIR", help="experiment output directories")
+    report.add_argument("--out", metavar="FILE", default=None, help="report file (default: REPORT.md in the "
+                        "first directory's parent)")
+    report.set_defaults(func=run_report_command)
+
+
+def _check_processes(args) -> None:
+    if args.processes is not None and args.processes < 1:
+        raise SystemExit("stepmpc experiment: --processes must be >= 1")
+
+
+def run_comparison_command(args) -> int:
+    from .push_comparison import run_push_comparison
+
+    _check_processes(args)
+    figures = run_push_comparison(args.out, args.controllers, args.agf, args.seed, args.base, args.sim_duration,
+                                  escalate=not args.no_escalation, clips=not args.no_clips,
+                                  processes=args.processes, config_dir=args.config,
+                                  progress=None if args.quiet else sys.stderr)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    return 0 if not any("error" in case for case in figures["cases"]) else 1
+
+
+def run_sweep_command(args) -> int:
+    from .sweep import run_push_sweep
+
+    _check_processes(args)
+    summary = run_push_sweep(args.out, args.controllers, args.impulses, args.directions, args.seeds, args.agf,
+                             args.base, args.sim_duration, args.processes, args.shard, clips=not args.no_clips,
+                             config_dir=args.config, progress=None if args.quiet else sys.stderr)
+    if "table" in summary:
+        print((Path(args.out) / "table.md").read_text(), end="")
+    else:
+        print(json.dumps({"jobs_done": summary["jobs_done"], "jobs_total": summary["jobs_total"]}))
+    return 0 if not summary["errors"] else 1
+
+
+def run_report_command(args) -> int:
+    from .report import write_report
+
+    path = write_report(args.dirs, args.out)
+    print(path)
+    return 0

@@ -1,0 +1,112 @@
+"""Experiment figures (PNG, matplotlib Agg).
+
+`push_comparison_figure`: in the spirit of Ding et al. 2022, Fig. 2: (a) the LMPC's CoM path in
+x-y with each touchdown's sole segment (heel to toe) and midpoint; (b) torso pitch against time
+for every controller, the push shaded, a cross where one fell; (c) the planned step (swing-foot
+target minus CoM) along the push direction. `sweep_figure`: survival against impulse, one panel
+per push direction, one line per controller (and AGF setting).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from stepmpc.plots import _pyplot, footsteps
+from stepmpc.summary import pitch_deg, quat_to_matrix
+
+from .metrics import push_interval
+
+COLOURS = {"lmpc": "tab:blue", "cp-unbounded": "tab:orange", "cp-bounded": "tab:green"}
+
+
+def _load(session_dir: Path):
+    from stepmpc.sim.log import read_log
+
+    log = read_log(Path(session_dir) / "emulator.npz")
+    runtime = None
+    if (Path(session_dir) / "runtime.npz").exists():
+        with np.load(Path(session_dir) / "runtime.npz", allow_pickle=False) as data:
+            runtime = {name: data[name] for name in data.files}
+    return log, runtime
+
+
+def push_comparison_figure(sessions: dict[str, Path], config, direction: tuple[float, float], path: Path,
+                           title: str) -> Path:
+    """Write the Fig. 2-style figure for sessions by label (the label's first word is the
+    controller; 'lmpc' gives panel a); `direction` is the push's unit vector in x-y."""
+    plt = _pyplot()
+    fig, (ax_path, ax_pitch, ax_step) = plt.subplots(3, 1, figsize=(7.5, 9.5))
+    ax_step.sharex(ax_pitch)
+    unit = np.asarray(direction, float)
+    interval = None
+    for label, session_dir in sessions.items():
+        controller = label.split()[0]
+        colour = COLOURS.get(controller)
+        log, runtime = _load(session_dir)
+        truth = log["truth"]
+        time = truth["hw_time"]
+        interval = interval or push_interval(truth)
+        if controller == "lmpc" and ax_path.get_title() == "":
+            com = truth["com_position"]
+            ax_path.plot(com[:, 0], com[:, 1], color="tab:blue", label="CoM")
+            for step in footsteps(truth, config):
+                segment = np.array([step["heel"], step["toe"]])
+                ax_path.plot(segment[:, 0], segment[:, 1], color="tab:red", lw=2.5)
+                mid = 0.5 * (step["heel"] + step["toe"])
+                ax_path.plot(mid[0], mid[1], "s", color="tab:red", ms=4)
+            ax_path.set_title(f"(a) {label}: CoM path and footsteps")
+        pitch = pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))
+        ax_pitch.plot(time, pitch, color=colour, label=label)
+        if log.meta.get("outcome", {}).get("fallen"):
+            ax_pitch.plot(time[-1], pitch[-1], "x", color=colour or "k", ms=11, mew=2.5)
+        if runtime is not None and "estimate/step_target" in runtime:
+            planned = runtime["estimate/step_target"][:, :2] - runtime["estimate/com_position"][:, :2]
+            ax_step.plot(runtime["estimate/hw_time"], planned @ unit, color=colour, label=label)
+            if log.meta.get("outcome", {}).get("fallen"):
+                finite = np.flatnonzero(np.isfinite(planned @ unit))
+                if finite.size:
+                    ax_step.plot(runtime["estimate/hw_time"][finite[-1]], (planned @ unit)[finite[-1]], "x",
+                                 color=colour or "k", ms=11, mew=2.5)
+    ax_path.set_xlabel("x [m]")
+    ax_path.set_ylabel("y [m]")
+    ax_path.set_aspect("equal", adjustable="datalim")
+    for ax in (ax_pitch, ax_step):
+        if interval:
+            ax.axvspan(interval[0], interval[1], color="tab:red", alpha=0.2)
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=8)
+    ax_pitch.set_ylabel("torso pitch [deg]")
+    ax_pitch.set_title("(b) torso pitch (x: fell)")
+    ax_step.set_ylabel("planned step - CoM [m]")
+    ax_step.set_title("(c) predicted step along the push")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def sweep_figure(survival: dict[str, dict[str, dict[float, float]]], directions: list[str], path: Path,
+                 title: str) -> Path:
+    """Survival fraction (over seeds) against impulse (N s): `survival[label][direction][impulse]`."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(directions), figsize=(3.2 * len(directions), 3.2), sharey=True, squeeze=False)
+    for ax, direction in zip(axes[0], directions):
+        for label, by_direction in survival.items():
+            points = sorted(by_direction.get(direction, {}).items())
+            if points:
+                impulses, fractions = zip(*points)
+                ax.plot(impulses, fractions, "o-" if "off" not in label else "s--", label=label,
+                        color=COLOURS.get(label.split()[0]))
+        ax.set_title(direction)
+        ax.set_xlabel("impulse [N s]")
+        ax.set_ylim(-0.05, 1.05)
+    axes[0][0].set_ylabel("survived (fraction of seeds)")
+    axes[0][-1].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
