@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -44,6 +45,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     session.add_argument("--quiet", action="store_true", help="no progress display")
     session.set_defaults(func=run_session_command)
+
+    from stepmpc.cli import bench_subparsers
+
+    loop = bench_subparsers(subparsers).add_parser(
+        "loop", help="the whole stack in lockstep: real-time factor and the runtime's per-tick compute")
+    loop.add_argument("--json", action="store_true", help="print one JSON object (the only output form)")
+    loop.add_argument("--scenario", default="walk", metavar="NAME", help="scenario (default walk)")
+    loop.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
+    loop.add_argument("--seconds", type=float, default=8.0, help="simulated seconds (default 8)")
+    loop.set_defaults(func=run_bench_loop)
 
 
 def _stepmpc(config_dir: str | None, *args: str) -> list[str]:
@@ -173,3 +184,27 @@ def run_session_command(args) -> int:
                           progress=None if args.quiet else sys.stderr)
     print(json.dumps(summary, indent=2))
     return 0 if summary["survived"] else 1
+
+
+def run_bench_loop(args) -> int:
+    """`stepmpc bench loop`: one lockstep session, its real-time factor and compute figures."""
+    import platform
+    import tempfile
+
+    from stepmpc.cli import print_json
+    from stepmpc.config import load_config
+
+    if not args.seconds > 0:
+        raise ValueError(f"--seconds must be > 0 (got {args.seconds})")
+    hardware = load_config(args.config).hardware
+    with tempfile.TemporaryDirectory() as out:
+        summary = run_session(args.scenario, args.controller, out_dir=Path(out), duration=args.seconds,
+                              config_dir=args.config, plots=False, progress=None)
+    print_json({
+        "scenario": args.scenario, "controller": args.controller, "simulated_s": summary["duration_s"],
+        "survived": summary["survived"], "realtime_factor": summary["realtime_factor"],
+        "runtime_tick_us": summary["runtime_tick_us"], "tsc_us": summary["tsc_us"],
+        "lmpc_solve_us": summary["lmpc_solve_us"], "tick_rate_hz": hardware.tick_rate,
+        "tick_budget_us": 1e6 / hardware.tick_rate, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+    })
+    return 0
