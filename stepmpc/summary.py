@@ -2,7 +2,9 @@
 the link) and the runtime's (its estimate and compute times).
 
 All figures SI: distances in m, velocities in m/s, times in s (compute times in microseconds),
-angles in degrees where the key says `_deg`. The forward velocity is measured in the heading
+angles in degrees where the key says `_deg`. The base height deviation is measured from the
+base height at the start (the nominal stance); the final speed is the mean horizontal CoM
+velocity over the last 0.5 s. The forward velocity is measured in the heading
 frame of the robot at the start of the window, over the window where the scenario commands a
 non-zero forward velocity, from `SETTLE_S` after the command starts (the stand-to-walk
 transition is not tracking).
@@ -77,6 +79,14 @@ def forward_window(time: np.ndarray, commanded_forward: np.ndarray) -> np.ndarra
     return walking & (time >= start)
 
 
+def _final_speed(time: np.ndarray, com_velocity: np.ndarray, window_s: float = 0.5) -> float:
+    """Mean horizontal CoM speed over the last `window_s` seconds, m/s (0 for an empty run)."""
+    if time.size == 0:
+        return 0.0
+    last = time >= time[-1] - window_s
+    return float(np.linalg.norm(np.mean(com_velocity[last, :2], axis=0)))
+
+
 def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str, wall_time_s: float) -> dict:
     """The session summary (see module docstring) from an emulator `SessionLog` and the runtime's
     .npz contents (None if the runtime left no log)."""
@@ -114,6 +124,9 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         "mean_forward_velocity": mean_forward,
         "commanded_forward_velocity": commanded_forward,
         "max_tilt_deg": float(np.max(tilt_deg(rotation))) if time.size else 0.0,
+        "max_base_height_deviation_m": float(np.max(np.abs(truth["base_position"][:, 2]
+                                                         - truth["base_position"][0, 2]))) if time.size else 0.0,
+        "final_speed_mps": _final_speed(time, truth["com_velocity"]),
         "steps": len(touchdowns(time, truth["contact"])),
         "lmpc_solve_us": _stats([]),
         "tsc_us": _stats([]),
