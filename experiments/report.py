@@ -49,6 +49,13 @@ def _comparison_outcomes(manifests) -> dict[str, str]:
     return out
 
 
+def _comparison_step_times(manifests) -> dict[str, float | None]:
+    """label -> mean touchdown-to-touchdown time (s) after the paper's push."""
+    return {_label(case["controller"], case["agf"]): case.get("step_time_mean_s")
+            for _, manifest in manifests if manifest["experiment"] == "push-comparison"
+            for case in manifest["figures"]["cases"]}
+
+
 def _collect(manifests, experiment: str, key: str) -> dict:
     merged: dict = {}
     for _, manifest in manifests:
@@ -76,6 +83,7 @@ def agf_comparison(manifests) -> str | None:
     largest = _collect(manifests, "push-sweep", "largest_survived")
     step_time = _collect(manifests, "push-sweep", "mean_step_time_s")
     outcomes = _comparison_outcomes(manifests)
+    comparison_step = _comparison_step_times(manifests)
     tracking = _collect(manifests, "wavefield", "velocity_tracking")
     controllers = sorted({label.rsplit(" AGF ", 1)[0] for label in [*largest, *outcomes, *tracking]})
     rows = []
@@ -84,13 +92,19 @@ def agf_comparison(manifests) -> str | None:
         if not any(on in d and off in d for d in (largest, outcomes, tracking)):
             continue
         for label in (on, off):
-            rows.append([label, outcomes.get(label), *[largest.get(label, {}).get(d) for d in DIRECTIONS],
-                         step_time.get(label), tracking.get(label, {}).get("rms_error_mps")])
+            rows.append([label, outcomes.get(label), comparison_step.get(label),
+                         *[largest.get(label, {}).get(d) for d in DIRECTIONS], step_time.get(label),
+                         tracking.get(label, {}).get("rms_error_mps")])
     if not rows:
         return None
-    headers = ["controller", "paper push", *[f"{d} [N s]" for d in DIRECTIONS], "mean step time after push [s]",
-               "wave-field velocity RMS error [m/s]"]
+    headers = ["controller", "paper push", "step time, paper push [s]", *[f"largest {d} [N s]" for d in DIRECTIONS],
+               "step time, sweep mean [s]", "wave-field velocity RMS error [m/s]"]
     return markdown_table(headers, rows)
+
+
+def _machine_text(machine: dict) -> str:
+    return (f"{machine['host']} ({machine['cpu']}, {machine['cores']} cores, {machine['os']}, "
+            f"Python {machine['python']})")
 
 
 def _section(directory: Path, manifest: dict, report_dir: Path) -> list[str]:
@@ -98,11 +112,9 @@ def _section(directory: Path, manifest: dict, report_dir: Path) -> list[str]:
         return os.path.relpath(directory / name, report_dir)
 
     figures = manifest["figures"]
-    machine = manifest["machine"]
     lines = [f"## {TITLES.get(manifest['experiment'], manifest['experiment'])}", "",
              f"`{manifest['command']}`", "",
-             f"Ran on {machine['host']} ({machine['cpu']}, {machine['cores']} cores, {machine['os']}, "
-             f"Python {machine['python']}), code version {manifest['code_version']}. Directory: `{directory}`.", ""]
+             f"Ran on {_machine_text(manifest['machine'])}, code version {manifest['code_version']}. Directory: `{directory}`.", ""]
     if figures.get("table") and (directory / figures["table"]).exists():
         lines += [(directory / figures["table"]).read_text().rstrip(), ""]
     for name in figures.get("figures", []):
@@ -122,7 +134,9 @@ def write_report(dirs: list[str | Path], out: str | Path | None = None) -> Path:
     manifests = [(Path(d), read_manifest(Path(d))) for d in dirs]
     path = Path(out) if out else Path(dirs[0]).resolve().parent / "REPORT.md"
     report_dir = path.resolve().parent
-    lines = ["# stepmpc experiments", "", "## Headline", "", headline(manifests).rstrip(), ""]
+    lines = ["# stepmpc experiments", "", "## Headline", "", headline(manifests).rstrip(), "",
+             "Produced by " + "; ".join(f"`{m['command']}`" for _, m in manifests) + " on "
+             + "; ".join(sorted({_machine_text(m["machine"]) for _, m in manifests})) + ".", ""]
     for directory, manifest in manifests:
         lines += _section(directory.resolve(), manifest, report_dir)
     comparison = agf_comparison(manifests)

@@ -23,7 +23,7 @@ def experiment_dirs(tmp_path):
     (comparison / "fig2.png").write_bytes(b"png")
     write_manifest(comparison, "push-comparison", {}, {
         "cases": [comparison_case("lmpc", "on", True, falls_at=35.0), comparison_case("cp-unbounded", "on", False),
-                  comparison_case("lmpc", "off", True, escalated_to=84.0)],
+                  comparison_case("lmpc", "off", True, escalated_to=84.0, step_time_mean_s=0.27)],
         "table": "table.md", "figures": ["fig2.png"],
         "clips": {"lmpc-on": {"path": "clips/lmpc-on.gif", "frames": 61, "bytes": 150000, "render_s": 2.0}}},
         command="stepmpc experiment push-comparison --agf both")
@@ -50,9 +50,9 @@ def test_report_has_headline_sections_and_agf_comparison(experiment_dirs, tmp_pa
     assert "fell at 1.66 s" in headline
     assert "`stepmpc experiment push-comparison --agf both`" in text
     assert "](../comparison/fig2.png)" in text and "](../comparison/clips/lmpc-on.gif)" in text
-    assert "Ran on " in text and "cores" in text
+    assert "Ran on " in text and "cores" in text and "Produced by `stepmpc experiment push-comparison" in text
     agf = text.split("## Adaptive gait frequency")[1]
-    assert "| lmpc AGF off | survived; survives 84 N s | 30.00 | - | - | - | 0.30 | 0.09 |" in agf
+    assert "| lmpc AGF off | survived; survives 84 N s | 0.27 | 30.00 | - | - | - | 0.30 | 0.09 |" in agf
     assert "cp-unbounded" not in agf  # run with AGF on only: nothing to compare
 
 
