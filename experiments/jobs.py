@@ -1,7 +1,8 @@
 """One push session as a campaign job: its parameters, its key, and the worker that runs it.
 
 A job's parameters are plain JSON (so a job list can be shipped to another machine): controller,
-push impulse (N s) and direction, seed, AGF on/off, the base scenario, the simulated duration (s),
+push impulse (N s) and direction, seed, AGF on/off, the base scenario (its TOML text, so a job
+runs the same on a machine with the repository elsewhere), the simulated duration (s),
 the config directory and the configuration overrides in force when the campaign was made. The
 worker writes the job's scenario TOML under `<campaign>/scenarios/`, runs `stepmpc session` into
 `<campaign>/sessions/<key>/` and returns the push-recovery figures (experiments.metrics).
@@ -37,13 +38,18 @@ def push_job(controller: str, direction: str, impulse: float, agf: str, seed: in
     agf_overrides(agf)  # refuse a bad value when the job is made, not when it runs
     return Job(job_key(controller, direction, impulse, agf, seed), {
         "controller": controller, "direction": direction, "impulse": float(impulse), "agf": agf,
-        "seed": int(seed), "base": str(base), "sim_duration": sim_duration,
+        "seed": int(seed), "base_scenario": Path(base).read_text(), "sim_duration": sim_duration,
         "config_dir": config_dir, "overrides": list(overrides),
     })
 
 
 def session_dir(out_dir: Path, key: str) -> Path:
     return Path(out_dir) / "sessions" / key
+
+
+def has_log(out_dir: Path, key: str) -> bool:
+    """Whether job `key` left an emulator log (what figures and clips are drawn from)."""
+    return (session_dir(out_dir, key) / "emulator.npz").exists()
 
 
 def run_push_job(job: Job, out_dir: Path) -> dict:
@@ -58,9 +64,33 @@ def run_push_job(job: Job, out_dir: Path) -> dict:
     overrides = p["overrides"] + agf_overrides(p["agf"])
     # The session's two processes read the overrides from the environment (stepmpc --set's way).
     os.environ[OVERRIDES_ENV] = json.dumps(overrides)
-    scenario = write_push_scenario(Path(out_dir) / "scenarios" / f"{job.key}.toml", Path(p["base"]),
+    scenario = write_push_scenario(Path(out_dir) / "scenarios" / f"{job.key}.toml", p["base_scenario"],
                                    p["impulse"], p["direction"], sim_duration=p["sim_duration"])
     directory = session_dir(out_dir, job.key)
-    run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],
-                plots=False, progress=None)
+    try:
+        run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],
+                    plots=False, progress=None)
+    except RuntimeError:
+        gave_up = controller_gave_up(directory)
+        if gave_up is None:
+            raise
+        return gave_up
     return session_metrics(directory, load_config(p["config_dir"], overrides))
+
+
+def controller_gave_up(directory: Path) -> dict | None:
+    """The outcome of a session whose controller disarmed itself as unhealthy (the drives go to
+    damping: the robot falls) and whose emulator, stopped early, left no log: not survived, at
+    the last answered packet's time (s). None if the runtime's log does not say so."""
+    import numpy as np
+
+    path = Path(directory) / "runtime.npz"
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        if not meta.get("disarmed_unhealthy"):
+            return None
+        last = float(data["estimate/hw_time"][-1]) if data["estimate/hw_time"].size else None
+    return {"survived": False, "fall_time": last, "end": "controller disarmed (unhealthy); no emulator log",
+            "qp_failures": meta.get("qp_failures"), "lmpc_failures": meta.get("lmpc_failures")}

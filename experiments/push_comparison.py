@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from .campaign import run_campaign
-from .jobs import AGF_CHOICES, push_job, run_push_job, session_dir
+from .jobs import AGF_CHOICES, has_log, push_job, run_push_job, session_dir
 from .manifest import markdown_table, write_manifest
 from .pushes import DIRECTIONS, PAPER_IMPULSE, base_scenario_path
 
@@ -93,7 +93,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
     (out_dir / "table.md").write_text(table)
     for agf_setting in agf_settings:
         sessions = {f"{c} (AGF {agf_setting})": session_dir(out_dir, rows[(c, agf_setting)]["job"])
-                    for c in controllers if "error" not in rows[(c, agf_setting)]}
+                    for c in controllers if has_log(out_dir, rows[(c, agf_setting)]["job"])}
         name = "fig2.png" if len(agf_settings) == 1 else f"fig2-agf{agf_setting}.png"
         from .figures import push_comparison_figure
 
@@ -104,7 +104,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
         from .clip import render_clip
 
         for case, row in rows.items():
-            if "error" not in row:
+            if has_log(out_dir, row["job"]):
                 clip = render_clip(session_dir(out_dir, row["job"]), config, out_dir / "clips" / f"{row['job']}.gif",
                                    title=f"{case[0]} AGF {case[1]}")
                 clip["path"] = str(Path(clip["path"]).relative_to(out_dir))

@@ -75,15 +75,15 @@ def push_force(impulse: float, direction: str, duration: float = PUSH_DURATION) 
     return [round(magnitude * ux, 9) + 0.0, round(magnitude * uy, 9) + 0.0, 0.0]
 
 
-def write_push_scenario(path: Path, base: Path, impulse: float, direction: str,
+def write_push_scenario(path: Path, base_text: str, impulse: float, direction: str,
                         duration: float = PUSH_DURATION, sim_duration: float | None = None) -> Path:
-    """Write the base scenario with its first push replaced by one of `impulse` N s toward
-    `direction` over `duration` s (same start, link and application point; the base scenario
-    must have a push); `sim_duration` (s) replaces the scenario's duration if given."""
-    data = tomllib.loads(Path(base).read_text())
+    """Write the base scenario (its TOML text) with its first push replaced by one of `impulse`
+    N s toward `direction` over `duration` s (same start, link and application point; the base
+    scenario must have a push); `sim_duration` (s) replaces the scenario's duration if given."""
+    data = tomllib.loads(base_text)
     pushes = data.get("push") or []
     if not pushes:
-        raise ValueError(f"base scenario {base} has no [[push]] to take the start, link and point from")
+        raise ValueError(f"base scenario {data.get('name')!r} has no [[push]] to take the start, link and point from")
     push = dict(pushes[0])
     push["duration"] = duration
     push["force"] = push_force(impulse, direction, duration)

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from .campaign import run_campaign
-from .jobs import AGF_CHOICES, push_job, run_push_job, session_dir
+from .jobs import AGF_CHOICES, has_log, push_job, run_push_job, session_dir
 from .manifest import markdown_table, write_manifest
 from .pushes import DIRECTIONS, base_scenario_path
 
@@ -114,10 +114,10 @@ def _clip_of_hardest_survived(out_dir: Path, jobs, results: dict, config) -> dic
 
     first = jobs[0].params["controller"]
     forward = [j for j in jobs if j.params["controller"] == first and j.params["direction"] == jobs[0].params["direction"]
-               and "error" not in results.get(j.key, {"error": "missing"})]
+               and j.key in results and has_log(out_dir, j.key)]
     if not forward:
         return {}
-    survived = [j for j in forward if results[j.key]["survived"]]
+    survived = [j for j in forward if results[j.key].get("survived")]
     job = max(survived, key=lambda j: j.params["impulse"]) if survived else min(forward, key=lambda j: j.params["impulse"])
     clip = render_clip(session_dir(out_dir, job.key), config, out_dir / "clips" / f"{job.key}.gif",
                        title=f"{first} {job.params['impulse']:g} N s {job.params['direction']}")
