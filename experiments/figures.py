@@ -94,16 +94,18 @@ def sweep_figure(survival: dict[str, dict[str, dict[float, float]]], directions:
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(directions), figsize=(3.2 * len(directions), 3.2), sharey=True, squeeze=False)
     for ax, direction in zip(axes[0], directions):
-        for label, by_direction in survival.items():
+        for index, (label, by_direction) in enumerate(survival.items()):
             points = sorted(by_direction.get(direction, {}).items())
             if points:
                 impulses, fractions = zip(*points)
-                ax.plot(impulses, fractions, "o-" if "off" not in label else "s--", label=label,
-                        color=COLOURS.get(label.split()[0]))
+                # A small vertical offset per line keeps coinciding lines apart.
+                shift = 0.025 * (index - 0.5 * (len(survival) - 1))
+                ax.plot(impulses, np.array(fractions) + shift, "o-" if "off" not in label else "s--", label=label,
+                        color=COLOURS.get(label.split()[0]), ms=4)
         ax.set_title(direction)
         ax.set_xlabel("impulse [N s]")
-        ax.set_ylim(-0.05, 1.05)
-    axes[0][0].set_ylabel("survived (fraction of seeds)")
+        ax.set_ylim(-0.1, 1.1)
+    axes[0][0].set_ylabel("survived (fraction of seeds;\nlines offset slightly)")
     axes[0][-1].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
