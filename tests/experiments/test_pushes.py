@@ -1,5 +1,6 @@
 """Push scenarios generated at an impulse and direction, and the experiments' pure helpers."""
 
+import json
 import math
 
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 
 from stepmpc.config import ConfigError
 from stepmpc.config.scenario import load_scenario
-from stepmpc.experiments.jobs import AGF_OFF, agf_overrides, push_job
+from stepmpc.experiments.jobs import AGF_OFF, agf_overrides, controller_gave_up, push_job
 from stepmpc.experiments.push_comparison import escalation_impulses
 from stepmpc.experiments.pushes import base_scenario_path, push_force, toml_text, write_push_scenario
 from stepmpc.experiments.sweep import largest_survived
@@ -22,7 +23,7 @@ def test_push_force_is_impulse_over_duration_along_the_direction(direction, unit
 
 def test_written_scenario_keeps_the_base_push_start_link_and_point(tmp_path):
     base = base_scenario_path("push")
-    path = write_push_scenario(tmp_path / "s.toml", base, 45.0, "left", sim_duration=2.5)
+    path = write_push_scenario(tmp_path / "s.toml", base.read_text(), 45.0, "left", sim_duration=2.5)
     scenario, original = load_scenario(path), load_scenario(base)
     (push,) = scenario.pushes
     assert push.force == pytest.approx((0.0, 225.0, 0.0))
@@ -35,8 +36,8 @@ def test_written_scenario_keeps_the_base_push_start_link_and_point(tmp_path):
 
 def test_scenario_text_is_deterministic(tmp_path):
     base = base_scenario_path("push")
-    a = write_push_scenario(tmp_path / "a.toml", base, 20.0, "forward").read_bytes()
-    b = write_push_scenario(tmp_path / "b.toml", base, 20.0, "forward").read_bytes()
+    a = write_push_scenario(tmp_path / "a.toml", base.read_text(), 20.0, "forward").read_bytes()
+    b = write_push_scenario(tmp_path / "b.toml", base.read_text(), 20.0, "forward").read_bytes()
     assert a == b
     assert toml_text({"x": 1, "t": {"y": [1.0, 2.0]}, "p": [{"z": "q"}]}) == 'x = 1\n\n[t]\ny = [1.0, 2.0]\n\n[[p]]\nz = "q"\n'
 
@@ -47,7 +48,7 @@ def test_bad_push_parameters_are_refused(tmp_path):
     with pytest.raises(ValueError, match="must be > 0"):
         push_force(-1.0, "forward")
     with pytest.raises(ValueError, match="no \\[\\[push\\]\\]"):
-        write_push_scenario(tmp_path / "s.toml", base_scenario_path("stand"), 10.0, "forward")
+        write_push_scenario(tmp_path / "s.toml", base_scenario_path("stand").read_text(), 10.0, "forward")
     with pytest.raises(ConfigError, match="no such scenario"):
         base_scenario_path("no-such-scenario")
 
@@ -69,3 +70,16 @@ def test_escalation_grows_the_impulse_by_a_quarter_up_to_three_times():
     impulses = escalation_impulses(28.0)
     assert impulses[0] == 35.0
     assert np.all(np.diff(impulses) > 0) and impulses[-1] <= 84.0 < impulses[-1] * 1.25
+
+
+def test_a_controller_that_disarms_itself_counts_as_a_fall(tmp_path):
+    def runtime_log(directory, disarmed):
+        directory.mkdir()
+        np.savez(directory / "runtime.npz", meta=np.array(json.dumps({"disarmed_unhealthy": disarmed})),
+                 **{"estimate/hw_time": np.array([0.0, 1.25])})
+        return directory
+
+    outcome = controller_gave_up(runtime_log(tmp_path / "a", True))
+    assert outcome["survived"] is False and outcome["fall_time"] == 1.25 and "disarmed" in outcome["end"]
+    assert controller_gave_up(runtime_log(tmp_path / "b", False)) is None
+    assert controller_gave_up(tmp_path / "no-session") is None
