@@ -73,7 +73,7 @@ def run_router(args) -> int:
     from stepmpc.link import open_session
 
     listen = args.listen or ["tcp/127.0.0.1:7447"]
-    session = open_session("router", listen, ())
+    session = open_session("router", listen, (), load_config(args.config).hardware.link.low_latency)
     print(f"stepmpc router: listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
     try:
         while True:
@@ -88,7 +88,7 @@ def run_bench_link(args) -> int:
     if args.samples < 100:
         print("stepmpc bench link: --samples must be >= 100", file=sys.stderr)
         return 2
-    print_json(run(load_config(args.config), args.samples, args.seconds))
+    print_json(run(load_config(args.config), args.samples, args.seconds, args.config))
     return 0
 
 

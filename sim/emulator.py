@@ -48,6 +48,11 @@ def _quat_multiply(a, b) -> np.ndarray:
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
+def _cross(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
     """Quaternion xyzw of a rotation vector, rad."""
     angle = float(np.linalg.norm(rotvec))
@@ -212,7 +217,7 @@ class Emulator:
         v_com, w = np.array(v_com), np.array(w)
         pos, rot = self.body.base_pose()
         com = np.array(pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=self.client)[0])
-        return v_com + np.cross(w, pos - com), w
+        return v_com + _cross(w, pos - com), w
 
     def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
         """The push acting at time t (s): force (N, world), link index, point (m, world)."""
@@ -240,7 +245,8 @@ class Emulator:
             if self.push_force.any():
                 pybullet.applyExternalForce(self.body.id, link, self.push_force.tolist(), self.push_point.tolist(),
                                             pybullet.WORLD_FRAME, physicsClientId=self.client)
-            v_before = self._base_origin_velocity()[0]
+            if step == self.substeps - 1:
+                v_before = self._base_origin_velocity()[0]
             pybullet.stepSimulation(physicsClientId=self.client)
         self.base_acceleration = (self._base_origin_velocity()[0] - v_before) / self.dt_physics
         self.applied_torque = tau
@@ -328,7 +334,7 @@ class Emulator:
                 f = (cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13]))
                 contact[i] = 1.0
                 wrench[i, :3] += f
-                wrench[i, 3:] += np.cross(np.array(cp[5]) - sole_point, f)
+                wrench[i, 3:] += _cross(np.array(cp[5]) - sole_point, f)
         return GroundTruth(
             seq=self.seq, hw_time=self.time, base_position=pos, base_quat_xyzw=np.array(self.body._quat_from_matrix(rot)),
             base_linear_velocity=v, base_angular_velocity=w, base_linear_acceleration=self.base_acceleration.copy(),

@@ -45,9 +45,15 @@ def keys(robot_id: int) -> Keys:
                 ground_truth=f"{prefix}/tools/ground_truth")
 
 
-def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
-    """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447")."""
+def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
+                   low_latency: bool = True) -> zenoh.Config:
+    """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447").
+    `low_latency`: Zenoh's low-latency unicast transport (no batching, no QoS priorities; about
+    half the round trip on loopback, see `stepmpc bench link`); both ends of a link must agree."""
     config = zenoh.Config()
+    if low_latency:
+        config.insert_json5("transport/unicast/lowlatency", "true")
+        config.insert_json5("transport/unicast/qos/enabled", "false")
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
@@ -56,19 +62,20 @@ def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequ
     return config
 
 
-def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Session:
+def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
+                 low_latency: bool = True) -> zenoh.Session:
     """Open a Zenoh session (see `session_config`)."""
-    return zenoh.open(session_config(mode, listen, connect))
+    return zenoh.open(session_config(mode, listen, connect, low_latency))
 
 
 def hardware_session(link, listen: Sequence[str] | None = None) -> zenoh.Session:
     """The hardware side's session from a [link] config: listens (override with `listen`)."""
-    return open_session(link.mode, link.listen if listen is None else listen, ())
+    return open_session(link.mode, link.listen if listen is None else listen, (), link.low_latency)
 
 
 def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
     """The runtime side's session from a [link] config: connects (override with `connect`)."""
-    return open_session(link.mode, (), link.connect if connect is None else connect)
+    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency)
 
 
 class Publisher:

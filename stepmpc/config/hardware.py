@@ -54,6 +54,7 @@ class Link:
     listen: tuple[str, ...]
     connect: tuple[str, ...]
     robot_id: int = field(metadata=check(ge=0, le=65535))
+    low_latency: bool = True  # Zenoh's low-latency unicast transport (no batching, no QoS); both ends must agree
 
     def validate(self) -> None:
         for endpoint in self.listen + self.connect:
