@@ -22,6 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--oracle", action="store_true", help="also publish the base state with Gaussian noise")
     sim.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
                      help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: [link] listen)")
+    sim.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
+                     help="also connect to this endpoint, e.g. a `stepmpc router` (repeatable)")
     sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     sim.set_defaults(func=run_sim)
 
@@ -53,7 +55,7 @@ def run_sim(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
     node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,
-                        oracle=args.oracle, listen=args.listen)
+                        oracle=args.oracle, listen=args.listen, connect=args.connect)
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "

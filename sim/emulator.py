@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet
 
-from stepmpc.config import Config
+from stepmpc.config import Config, ConfigError
 from stepmpc.config.scenario import Scenario, load_scenario
 from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState, SensorPacket,
                               VelocityCommand)
@@ -71,6 +71,11 @@ class Emulator:
         self.hw = config.hardware
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.seed = seed
+        links = {link.name for link in self.robot.links}
+        for i, push in enumerate(self.scenario.pushes):
+            if push.link not in links:
+                raise ConfigError(f"scenario {self.scenario.name}", f"push[{i}].link",
+                                  f"no link named {push.link!r} in the robot")
         self.model = RobotModel(self.robot)
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         self.dt_physics = 1.0 / self.hw.physics_rate

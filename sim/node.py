@@ -42,10 +42,11 @@ class Counters:
 
 
 class EmulatorNode:
-    """An `Emulator` behind the Zenoh link. `listen` overrides the [link] endpoints."""
+    """An `Emulator` behind the Zenoh link. `listen` overrides the [link] listen endpoints;
+    `connect` adds endpoints to connect to (a router)."""
 
     def __init__(self, emulator: Emulator, lockstep: bool = True, oracle: bool = False,
-                 listen: list[str] | None = None):
+                 listen: list[str] | None = None, connect: list[str] = ()):
         self.emulator = emulator
         self.lockstep = lockstep
         self.oracle = oracle
@@ -60,7 +61,7 @@ class EmulatorNode:
             "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
             "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,
             "rotor_inertia": emulator.hw.rotor_inertia})
-        self.session = hardware_session(link, listen)
+        self.session = hardware_session(link, listen, connect)
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
         self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),

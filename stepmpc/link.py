@@ -3,7 +3,10 @@
 Both processes open a session with `open_session` and exchange `stepmpc.messages` wire bytes on
 the key expressions below (`keys(robot_id)`). The default session is a loopback-only peer:
 multicast and gossip scouting off, explicit tcp endpoints on 127.0.0.1, so nothing reaches the
-network; endpoints come from `config/hardware.toml` [link].
+network; endpoints come from `config/hardware.toml` [link]. Across machines, either the runtime
+connects to the hardware's listen endpoint directly (peer mode), or both sides run in client
+mode and connect to a `stepmpc router` (Zenoh routes between clients, not between peers that
+have scouting off).
 
 Key expressions (ROBOT is the robot id of [link]):
 
@@ -68,9 +71,13 @@ def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequen
     return zenoh.open(session_config(mode, listen, connect, low_latency))
 
 
-def hardware_session(link, listen: Sequence[str] | None = None) -> zenoh.Session:
-    """The hardware side's session from a [link] config: listens (override with `listen`)."""
-    return open_session(link.mode, link.listen if listen is None else listen, (), link.low_latency)
+def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequence[str] = ()) -> zenoh.Session:
+    """The hardware side's session from a [link] config. Peer mode: listens on `listen` (default
+    [link] listen) and also connects to `connect`. Client mode (through a `stepmpc router`):
+    connects to `connect` (default [link] connect)."""
+    if link.mode == "client":
+        return open_session("client", (), list(connect) or link.connect, link.low_latency)
+    return open_session(link.mode, link.listen if listen is None else listen, connect, link.low_latency)
 
 
 def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:

@@ -48,7 +48,9 @@ class Contact:
 
 @dataclass(frozen=True)
 class Link:
-    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints)."""
+    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints).
+    Peer mode: the hardware side listens on `listen`, the runtime connects to `connect`. Client
+    mode (through `stepmpc router`): both sides connect to `connect`; `listen` is unused."""
 
     mode: Literal["peer", "client"]
     listen: tuple[str, ...]
@@ -60,6 +62,10 @@ class Link:
         for endpoint in self.listen + self.connect:
             if "/" not in endpoint:
                 raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT")
+        if not self.connect:
+            raise ValueError("connect must name at least one endpoint (the runtime connects there)")
+        if self.mode == "peer" and not self.listen:
+            raise ValueError("in peer mode the hardware side needs a listen endpoint")
 
 
 @dataclass(frozen=True)
