@@ -43,15 +43,15 @@ def stand_command(config, packet) -> JointCommand:
 
 
 class SimProcess:
-    """`stepmpc sim` in a subprocess and a HardwareClient connected to it."""
+    """`stepmpc sim` in a subprocess and a HardwareClient connected to it (or to `via`, a router)."""
 
-    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True):
+    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None):
         self.endpoint = free_tcp_endpoint()
         self.config = load_config(config_dir)
         cmd = [sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
                "--listen", self.endpoint, *args]
         self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.client = HardwareClient(self.config.hardware.link, connect=[self.endpoint], tools=tools)
+        self.client = HardwareClient(self.config.hardware.link, connect=[via or self.endpoint], tools=tools)
 
     def finish(self, timeout: float = 60.0) -> dict:
         """Wait for the emulator to end; its outcome (the last stdout line, JSON)."""

@@ -119,3 +119,34 @@ def test_in_process_watchdog_and_rearm(config):
         assert em.tick(JointCommand(seq=em.seq)).drive_mode == DriveMode.ARMED
     finally:
         em.close()
+
+
+def test_oracle_state_noise(config):
+    em = Emulator(config, "stand", seed=2)
+    try:
+        em.reset()
+        truth = em.ground_truth()
+        states = [em.oracle_state() for _ in range(4000)]
+    finally:
+        em.close()
+    oracle = config.hardware.oracle
+    position = np.array([s.base_position for s in states]) - truth.base_position
+    velocity = np.array([s.base_linear_velocity for s in states]) - truth.base_linear_velocity
+    assert np.std(position) == pytest.approx(oracle.position_std, rel=0.1)
+    assert np.std(velocity) == pytest.approx(oracle.velocity_std, rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["stand", "walk", "push", "wavefield", "slope"])
+def test_every_scenario_starts_standing_on_its_terrain(config, name):
+    em = Emulator(config, name, seed=0)
+    try:
+        packet = em.reset()
+        em.arm()
+        for _ in range(50):
+            packet = em.tick(JointCommand(seq=packet.seq, q_des=config.robot.nominal_joint_vector(),
+                                          kp=np.full(18, 600.0), kd=np.full(18, 10.0)))
+        truth = em.ground_truth()
+        assert truth.contact.tolist() == [1.0, 1.0] and not em.fallen
+        assert em.velocity_command().forward == em.scenario.velocity_at(em.time).forward
+    finally:
+        em.close()

@@ -133,3 +133,30 @@ def test_two_lockstep_runs_with_the_same_seed_give_identical_logs(tmp_path, sim_
     log_a, log_c = read_log(a), read_log(c)
     assert not np.array_equal(log_a["sensor"]["joint_position"], log_c["sensor"]["joint_position"])
     assert np.abs(log_a["truth"]["push_force"][:, 0]).max() == 140.0
+
+
+def test_through_a_router_in_client_mode(tmp_path, sim_process):
+    import subprocess
+    import sys
+
+    from stepmpc.link import free_tcp_endpoint
+
+    router_endpoint = free_tcp_endpoint()
+    config_dir = edited_config_dir(tmp_path)
+    path = config_dir / "hardware.toml"
+    text = path.read_text().replace('mode = "peer"', 'mode = "client"')
+    path.write_text(text.replace('connect = ["tcp/127.0.0.1:7447"]', f'connect = ["{router_endpoint}"]'))
+    router = subprocess.Popen([sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "router",
+                               "--listen", router_endpoint], stdout=subprocess.PIPE, text=True)
+    try:
+        assert "listening" in router.stdout.readline()
+        sim = sim_process(config_dir, "stand", "--duration", "0.2", via=router_endpoint)
+        packet = _arm_and_first_packet(sim)
+        while packet.seq < 100:
+            sim.client.send(stand_command(sim.config, packet))
+            packet = sim.client.next_packet()
+        outcome = sim.finish()
+    finally:
+        router.kill()
+        router.communicate()
+    assert outcome["ticks"] == 100 and outcome["deadline_misses"] == 0
