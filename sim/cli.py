@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -45,6 +46,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_sim(args) -> int:
+    if args.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        # PyBullet would end the process itself ("cannot connect to X server").
+        print("stepmpc sim: --gui needs a display (DISPLAY is not set)", file=sys.stderr)
+        return 2
     from stepmpc.config.scenario import load_scenario
 
     from .emulator import Emulator

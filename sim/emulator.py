@@ -137,7 +137,7 @@ class Emulator:
         self.last_valid_tick = 0  # tick of the last valid command (or of arming)
         self.last_received_seq = -1
         self.watchdog_trips = 0
-        self.deadline_misses = 0
+        self.rejected_commands = 0
         self.applied_torque = np.zeros(len(self.body.joint_ids))
         self.push_force = np.zeros(3)
         self.push_point = np.zeros(3)
@@ -176,8 +176,16 @@ class Emulator:
 
     def receive(self, command: JointCommand) -> bool:
         """A command arrives before the next tick is simulated. Stale ones (seq not newer than the
-        last) are refused. Returns whether it was accepted."""
+        last), and ones the drivers cannot take (arrays of the wrong size, NaN or infinity,
+        negative gains) are refused and counted in `rejected_commands`. Returns whether it was
+        accepted."""
         if command.seq <= self.last_received_seq:
+            return False
+        arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
+        n = len(self.body.joint_ids)
+        if (any(np.shape(a) != (n,) or not np.all(np.isfinite(a)) for a in arrays)
+                or np.any(command.kp < 0) or np.any(command.kd < 0)):
+            self.rejected_commands += 1
             return False
         self.last_received_seq = command.seq
         self.last_valid_tick = self.seq

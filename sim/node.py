@@ -111,7 +111,7 @@ class EmulatorNode:
         em = self.emulator
         return EmulatorStatus(seq=em.seq, hw_time=em.time, drive_mode=int(em.drive_mode),
                               watchdog_trips=em.watchdog_trips, deadline_misses=self.counters.deadline_misses,
-                              rejected_messages=self.counters.rejected,
+                              rejected_messages=self.counters.rejected + em.rejected_commands,
                               last_command_seq=getattr(em, "applied_seq", -1), fallen=em.fallen,
                               fall_time=em.fall.time if em.fall else -1.0)
 
@@ -151,9 +151,12 @@ class EmulatorNode:
         em = self.emulator
         fresh = False
         for command in commands:
+            refused = em.rejected_commands
             if em.receive(command):
                 self.recorder.record("command", command, arrival_tick=em.seq)
                 fresh = fresh or command.seq >= em.seq
+            elif em.rejected_commands > refused:
+                self.recorder.fault(em.seq, "drivers", f"command {command.seq} refused (negative gains)")
         return fresh
 
     def run(self, duration: float | None = None) -> dict:
@@ -209,7 +212,7 @@ class EmulatorNode:
         outcome = {"end": end, "ticks": em.seq, "time": em.time, "fallen": em.fallen,
                    "fall_time": em.fall.time if em.fall else None, "fall_reason": em.fall.reason if em.fall else None,
                    "watchdog_trips": em.watchdog_trips, "deadline_misses": self.counters.deadline_misses,
-                   "rejected_messages": self.counters.rejected}
+                   "rejected_messages": self.counters.rejected + em.rejected_commands}
         self.recorder.event(em.seq, em.time, f"end: {end}")
         self.recorder.meta["outcome"] = outcome
         return outcome

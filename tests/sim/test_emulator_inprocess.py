@@ -150,3 +150,21 @@ def test_every_scenario_starts_standing_on_its_terrain(config, name):
         assert em.velocity_command().forward == em.scenario.velocity_at(em.time).forward
     finally:
         em.close()
+
+
+def test_commands_the_drivers_cannot_take_are_refused(config):
+    em = Emulator(config, "stand", seed=0)
+    try:
+        em.reset()
+        em.arm()
+        bad_gain = JointCommand(seq=1, kp=np.full(18, -1.0))
+        nan = JointCommand(seq=2)
+        nan.tau_ff[3] = np.nan
+        short = JointCommand(seq=3, q_des=np.zeros(17))
+        assert not any(em.receive(c) for c in (bad_gain, nan, short))
+        assert em.rejected_commands == 3
+        assert em.receive(JointCommand(seq=4)) and not em.receive(JointCommand(seq=4))  # stale
+        em.tick()
+        assert np.isfinite(em.ground_truth().base_position).all()
+    finally:
+        em.close()
