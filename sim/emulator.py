@@ -143,6 +143,7 @@ class Emulator:
         self.push_point = np.zeros(3)
         self.gyro_bias = np.zeros(3)
         self.accel_bias = np.zeros(3)
+        self.orientation_bias = np.zeros(3)
         self.fall: FallInfo | None = None
         self._base_velocity_prev = self._base_origin_velocity()[0]
         self.base_acceleration = np.zeros(3)
@@ -286,6 +287,7 @@ class Emulator:
         root_dt = math.sqrt(self.hw.tick_period)
         self.gyro_bias += self.rng.normal(0.0, self.hw.imu.gyro_bias_walk * root_dt, 3)
         self.accel_bias += self.rng.normal(0.0, self.hw.imu.accel_bias_walk * root_dt, 3)
+        self.orientation_bias += self.rng.normal(0.0, self.hw.imu.orientation_bias_walk * root_dt, 3)
 
     def sensor_packet(self) -> SensorPacket:
         """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
@@ -301,7 +303,8 @@ class Emulator:
         gyro = rot.T @ w_world + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
         specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
         accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
-        imu_quat = _quat_multiply(quat, _small_rotation(rng.normal(0.0, imu.orientation_std, 3)))
+        error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
+        imu_quat = _quat_multiply(quat, _small_rotation(error))
         return SensorPacket(seq=self.seq, hw_time=self.time, drive_mode=int(self.drive_mode),
                             last_command_seq=getattr(self, "applied_seq", -1), joint_position=q_meas,
                             joint_velocity=qd_meas, joint_torque=self.applied_torque.copy(),
@@ -353,4 +356,5 @@ class Emulator:
             base_linear_velocity=v, base_angular_velocity=w, base_linear_acceleration=self.base_acceleration.copy(),
             com_position=m @ coms / m.sum(), com_velocity=m @ vels / m.sum(), joint_position=q, joint_velocity=qd,
             contact=contact, foot_wrench=wrench, push_force=self.push_force.copy(), push_point=self.push_point.copy(),
-            imu_gyro_bias=self.gyro_bias.copy(), imu_accel_bias=self.accel_bias.copy())
+            imu_gyro_bias=self.gyro_bias.copy(), imu_accel_bias=self.accel_bias.copy(),
+            imu_orientation_bias=self.orientation_bias.copy())

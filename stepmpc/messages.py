@@ -109,6 +109,7 @@ class GroundTruth:
     push_point: np.ndarray = _zeros(3)  # its application point, world, m
     imu_gyro_bias: np.ndarray = _zeros(3)  # current gyro bias, IMU frame, rad/s
     imu_accel_bias: np.ndarray = _zeros(3)  # current accelerometer bias, IMU frame, m/s^2
+    imu_orientation_bias: np.ndarray = _zeros(3)  # current orientation error, rotation vector in the IMU frame, rad
 
 
 @dataclass

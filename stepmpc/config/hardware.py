@@ -28,6 +28,7 @@ class ImuNoise:
     accel_std: float = field(metadata=check(ge=0.0, unit="m/s^2"))
     accel_bias_walk: float = field(metadata=check(ge=0.0, unit="m/s^2/sqrt(s)"))
     orientation_std: float = field(metadata=check(ge=0.0, unit="rad", doc="per-axis orientation error"))
+    orientation_bias_walk: float = field(metadata=check(ge=0.0, unit="rad/sqrt(s)", doc="orientation drift"))
 
 
 @dataclass(frozen=True)

@@ -63,18 +63,21 @@ def test_sensor_noise_matches_configured_std(config):
         specific_force = rot.T @ (em.base_acceleration + np.array([0.0, 0.0, 9.81]))
         accel_err = np.array([p.imu_linear_acceleration for p in samples + more]) - specific_force
         # The bias random walk: increments over 3400 ticks (10k samples over 3 axes).
-        biases = []
+        biases, tilts = [], []
         for _ in range(3400):
             em.tick()
-            biases.append(em.ground_truth().imu_gyro_bias)
+            truth = em.ground_truth()
+            biases.append(truth.imu_gyro_bias)
+            tilts.append(truth.imu_orientation_bias)
     finally:
         em.close()
     assert np.std(q_err) == pytest.approx(hw.encoder.position_std, rel=0.1)
     assert np.std(qd_err) == pytest.approx(hw.encoder.velocity_std, rel=0.1)
     assert np.std(gyro_err) == pytest.approx(hw.imu.gyro_std, rel=0.1)
     assert np.std(accel_err) == pytest.approx(hw.imu.accel_std, rel=0.1)
-    steps = np.diff(np.array(biases), axis=0)
-    assert np.std(steps) == pytest.approx(hw.imu.gyro_bias_walk * np.sqrt(hw.tick_period), rel=0.1)
+    for series, walk in ((biases, hw.imu.gyro_bias_walk), (tilts, hw.imu.orientation_bias_walk)):
+        steps = np.diff(np.array(series), axis=0)
+        assert np.std(steps) == pytest.approx(walk * np.sqrt(hw.tick_period), rel=0.1)
 
 
 def test_encoder_quantisation(config):
