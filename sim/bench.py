@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -146,7 +147,7 @@ def lockstep_rtf(config, config_dir: str | None, seconds: float) -> float:
 
     endpoint = free_tcp_endpoint()
     cmd = [sys.executable, "-m", "stepmpc.cli"] + (["--config", config_dir] if config_dir else []) + [
-        "sim", "--scenario", "stand", "--duration", str(seconds), "--listen", endpoint]
+        "sim", "--scenario", "stand", "--duration", str(seconds), "--listen", endpoint, "--log", os.devnull]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     client = HardwareClient(config.hardware.link, connect=[endpoint])
     try:

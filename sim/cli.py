@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--gui", action="store_true", help="open a PyBullet window")
     sim.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
     sim.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
-    sim.add_argument("--log", metavar="PATH", default=None, help="session log (.npz; default: none)")
+    sim.add_argument("--log", metavar="PATH", default=None,
+                     help="session log (.npz; default sessions/SCENARIO-seedSEED-TIMING.npz)")
     sim.add_argument("--oracle", action="store_true", help="also publish the base state with Gaussian noise")
     sim.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
                      help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: [link] listen)")
@@ -66,12 +67,12 @@ def run_sim(args) -> int:
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
               f"waiting for an arm request on {node.keys.arm}", flush=True)
         outcome = node.run(args.duration)
-        if args.log:
-            node.recorder.write(args.log)
+        log = args.log or f"sessions/{scenario.name}-seed{args.seed}-{'realtime' if args.realtime else 'lockstep'}.npz"
+        node.recorder.write(log)
     finally:
         node.close()
     outcome["state_source"] = "oracle" if args.oracle else "sensors"
-    outcome["log"] = args.log
+    outcome["log"] = log
     print(json.dumps(outcome), flush=True)
     return 0 if outcome["end"] != "no arm request" else 1
 
@@ -100,9 +101,12 @@ def run_bench_link(args) -> int:
 
 
 def run_rotor(args) -> int:
-    from .rotor import rotor_inertia_effect
+    from .rotor import rotor_inertia_effect, standing_error
 
-    result = rotor_inertia_effect(load_config(args.config).robot)
+    config = load_config(args.config)
+    result = rotor_inertia_effect(config.robot)
+    for mode, entry in result["modes"].items():
+        entry["standing_joint_error_rad"] = standing_error(config, mode)
     if args.json:
         print_json(result)
         return 0
@@ -112,4 +116,7 @@ def run_rotor(args) -> int:
     for i, name in enumerate(result["joints"]):
         print(f"  {name:<22}" + "".join(f"{v['ratio'][i]:11.2f}" for v in result["modes"].values()))
     print(f"  {'worst factor':<22}" + "".join(f"{v['worst_factor']:11.2f}" for v in result["modes"].values()))
+    print(f"  {'PD stand error [rad]':<22}" + "".join(f"{v['standing_joint_error_rad']:11.3f}"
+                                                     for v in result["modes"].values()))
+    print("  (largest joint error over the last 0.5 s of 2 s standing under joint PD kp 600, kd 10)")
     return 0

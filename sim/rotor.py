@@ -103,3 +103,32 @@ def rotor_inertia_effect(robot: RobotConfig) -> dict:
         ratio = response(_pybullet_mass_matrix(robot, mode, q)) / reference
         out["modes"][mode] = {"ratio": ratio.tolist(), "worst_factor": float(np.max(np.maximum(ratio, 1.0 / ratio)))}
     return out
+
+
+def standing_error(config, mode: str, seconds: float = 2.0, kp: float = 600.0, kd: float = 10.0) -> float:
+    """Largest joint error (rad) over the last quarter of `seconds` of standing under a joint PD
+    (kp N m/rad, kd N m s/rad, every joint) in the emulator with rotor-inertia `mode`: the
+    closed-loop symptom of a joint that answers torque too fast."""
+    import dataclasses
+
+    from stepmpc.config import Config
+    from stepmpc.messages import JointCommand
+
+    from .emulator import Emulator
+
+    hardware = dataclasses.replace(config.hardware, rotor_inertia=mode)
+    em = Emulator(Config({**config.sections, "hardware": hardware}), "stand", seed=0)
+    q_des = config.robot.nominal_joint_vector()
+    n = len(q_des)
+    worst = 0.0
+    try:
+        packet = em.reset()
+        em.arm()
+        ticks = int(round(seconds * hardware.tick_rate))
+        for tick in range(ticks):
+            packet = em.tick(JointCommand(seq=packet.seq, q_des=q_des, kp=np.full(n, kp), kd=np.full(n, kd)))
+            if tick >= 0.75 * ticks:
+                worst = max(worst, float(np.max(np.abs(em.ground_truth().joint_position - q_des))))
+    finally:
+        em.close()
+    return worst

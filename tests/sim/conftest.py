@@ -50,7 +50,9 @@ class SimProcess:
         self.config = load_config(config_dir)
         cmd = [sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
                "--listen", self.endpoint, *args]
-        self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # cwd: a default session log lands in the test's directory, not the repository.
+        self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                        cwd=config_dir.parent)
         self.client = HardwareClient(self.config.hardware.link, connect=[via or self.endpoint], tools=tools)
 
     def finish(self, timeout: float = 60.0) -> dict:
