@@ -30,7 +30,7 @@ from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState,
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 from .body import PybulletBody
-from .rotor import apply_rotor_inertia
+from .rotor import emulator_robot
 from .terrain import load_terrain
 
 
@@ -95,14 +95,14 @@ class Emulator:
                                            deterministicOverlappingPairs=1, physicsClientId=c)
         contact = self.hw.contact
         self.ground = load_terrain(self.scenario.terrain, c, contact.lateral_friction, contact.spinning_friction)
-        self.body = PybulletBody(self.robot, c)
+        # The rotors ride on their links in PyBullet (see sim/rotor.py); Pinocchio has armature.
+        self.body = PybulletBody(emulator_robot(self.robot, self.hw.rotor_inertia), c)
         for index in self.body.link_index.values():
             # No link damping (light links go unstable with it); contact as the ground's.
             pybullet.changeDynamics(self.body.id, index, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
                                     lateralFriction=contact.lateral_friction,
                                     spinningFriction=contact.spinning_friction, rollingFriction=0.0,
                                     restitution=0.0, physicsClientId=c)
-        self.rotor_dropped = apply_rotor_inertia(self.body, self.hw.rotor_inertia)
         self.foot_index = {side: self.body.link_index[f"{side}_foot"] for side in SIDES}
         self.link_masses = np.array([self.body.link_mass(n) for n in self.body.link_index])
         self.link_indices = [i for i in self.body.link_index.values() if i >= 0]

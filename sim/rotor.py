@@ -11,23 +11,25 @@ rigid body with moment J about a must carry (without it the inflated inertia bre
 inequality and PyBullet's inverse dynamics refuses it). The disc turns with its link, not at N
 times the link's speed with its motor, so J also enters the motion of every joint upstream (J
 along parallel axes, J / 2 along perpendicular ones): the approximation this choice accepts.
-The mode (`hardware.toml` rotor_inertia) is
-"none", "foot_link" (ankle joints only) or "all_links"; the measured effect is in README.
+The mode (`hardware.toml` rotor_inertia) is "none", "foot_link" (ankle joints only) or
+"all_links"; `stepmpc rotor-inertia` measures the effect.
 
-PyBullet holds a link's inertia as a diagonal in its principal frame, fixed at load time; the
-inflated inertia is projected on that frame (the off-diagonal remainder is returned, to report).
+How it gets into PyBullet. `changeDynamics(localInertiaDiagonal=...)` only sets the diagonal in
+the principal frame PyBullet fixed at load time, and the rotor turns that frame: projecting
+drops up to 0.0028 kg m^2 (a quarter of the hip-yaw J). So the emulator loads instead the URDF
+that the unchanged generator (`stepmpc.model.urdf_text`) writes for a copy of the robot config
+whose link inertias carry their rotors (`emulator_robot`). Pinocchio keeps the original
+description, with armature.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pybullet
 
-from stepmpc.config.robot import RobotConfig
-
-
-def _matrix(quat_xyzw) -> np.ndarray:
-    return np.array(pybullet.getMatrixFromQuaternion(quat_xyzw)).reshape(3, 3)
+from stepmpc.config.robot import Inertia, RobotConfig
 
 
 def joints_to_inflate(robot: RobotConfig, mode: str) -> list:
@@ -38,35 +40,34 @@ def joints_to_inflate(robot: RobotConfig, mode: str) -> list:
     return [j for j in robot.actuated_joints if mode == "all_links" or j.child in feet]
 
 
-def apply_rotor_inertia(body, mode: str) -> dict[str, float]:
-    """Inflate child-link inertias of `body` (a PybulletBody) per `mode`. Returns, per inflated
-    link, the largest dropped off-diagonal term of the projected inertia, kg m^2."""
-    dropped = {}
-    for joint in joints_to_inflate(body.robot, mode):
-        link = body.robot.link(joint.child)
-        axis = np.asarray(joint.axis, float)
-        along = np.outer(axis, axis)
-        inflated = link.inertia.matrix() + joint.rotor_inertia * (along + 0.5 * (np.eye(3) - along))
-        index = body.link_index[joint.child]
-        info = pybullet.getDynamicsInfo(body.id, index, physicsClientId=body.client)
-        rot = _matrix(info[4])  # principal (inertial) frame -> link frame
-        principal = rot.T @ inflated @ rot
-        pybullet.changeDynamics(body.id, index, localInertiaDiagonal=np.diag(principal).tolist(),
-                                physicsClientId=body.client)
-        dropped[joint.child] = float(np.max(np.abs(principal - np.diag(np.diag(principal)))))
-    return dropped
+def emulator_robot(robot: RobotConfig, mode: str) -> RobotConfig:
+    """A copy of `robot` whose child links carry a disc rotor of each inflated joint, I' = I +
+    J a a^T + (J / 2)(1 - a a^T) about the link CoM (kg m^2, link axes), for PyBullet only."""
+    rotors = {j.child: j for j in joints_to_inflate(robot, mode)}
+    links = []
+    for link in robot.links:
+        joint = rotors.get(link.name)
+        if joint is not None:
+            axis = np.asarray(joint.axis, float)
+            along = np.outer(axis, axis)
+            m = link.inertia.matrix() + joint.rotor_inertia * (along + 0.5 * (np.eye(3) - along))
+            link = dataclasses.replace(link, inertia=Inertia(ixx=float(m[0, 0]), ixy=float(m[0, 1]),
+                                                             ixz=float(m[0, 2]), iyy=float(m[1, 1]),
+                                                             iyz=float(m[1, 2]), izz=float(m[2, 2])))
+        links.append(link)
+    return dataclasses.replace(robot, links=tuple(links))
 
 
 MODES = ("none", "foot_link", "all_links")
 
 
 def _pybullet_mass_matrix(robot: RobotConfig, mode: str, q: np.ndarray) -> np.ndarray:
+    """PyBullet's joint-space mass matrix at q, the emulator's robot with rotor mode `mode`."""
     from .body import PybulletBody
 
     client = pybullet.connect(pybullet.DIRECT)
     try:
-        body = PybulletBody(robot, client)
-        apply_rotor_inertia(body, mode)
+        body = PybulletBody(emulator_robot(robot, mode), client)
         body.set_state(q[:3], q[3:7], q[7:])
         return np.array(pybullet.calculateMassMatrix(body.id, [float(v) for v in q[7:]], physicsClientId=client))
     finally:
