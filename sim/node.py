@@ -38,6 +38,7 @@ ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before g
 class Counters:
     rejected: int = 0
     deadline_misses: int = 0
+    overruns: int = 0  # realtime: ticks the emulator itself started more than one period late
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -188,6 +189,8 @@ class EmulatorNode:
                 delay = start + (em.seq + 1) * period - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
+                elif delay < -period:
+                    self.counters.overruns += 1
                 fresh = self._receive(self._drain()) or fresh
             if not fresh and em.drive_mode == DriveMode.ARMED:
                 with self.counters.lock:
@@ -213,6 +216,8 @@ class EmulatorNode:
                    "fall_time": em.fall.time if em.fall else None, "fall_reason": em.fall.reason if em.fall else None,
                    "watchdog_trips": em.watchdog_trips, "deadline_misses": self.counters.deadline_misses,
                    "rejected_messages": self.counters.rejected + em.rejected_commands}
+        if not self.lockstep:
+            outcome["overruns"] = self.counters.overruns
         self.recorder.event(em.seq, em.time, f"end: {end}")
         self.recorder.meta["outcome"] = outcome
         return outcome
