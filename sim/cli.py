@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -18,10 +19,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--gui", action="store_true", help="open a PyBullet window")
     sim.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
     sim.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
-    sim.add_argument("--log", metavar="PATH", default=None, help="session log (.npz; default: none)")
+    sim.add_argument("--log", metavar="PATH", default=None,
+                     help="session log (.npz; default sessions/SCENARIO-seedSEED-TIMING.npz)")
     sim.add_argument("--oracle", action="store_true", help="also publish the base state with Gaussian noise")
     sim.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
                      help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: [link] listen)")
+    sim.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
+                     help="also connect to this endpoint, e.g. a `stepmpc router` (repeatable)")
     sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     sim.set_defaults(func=run_sim)
 
@@ -43,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_sim(args) -> int:
+    if args.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        # PyBullet would end the process itself ("cannot connect to X server").
+        print("stepmpc sim: --gui needs a display (DISPLAY is not set)", file=sys.stderr)
+        return 2
     from stepmpc.config.scenario import load_scenario
 
     from .emulator import Emulator
@@ -53,18 +61,18 @@ def run_sim(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
     node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,
-                        oracle=args.oracle, listen=args.listen)
+                        oracle=args.oracle, listen=args.listen, connect=args.connect)
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
               f"waiting for an arm request on {node.keys.arm}", flush=True)
         outcome = node.run(args.duration)
-        if args.log:
-            node.recorder.write(args.log)
+        log = args.log or f"sessions/{scenario.name}-seed{args.seed}-{'realtime' if args.realtime else 'lockstep'}.npz"
+        node.recorder.write(log)
     finally:
         node.close()
     outcome["state_source"] = "oracle" if args.oracle else "sensors"
-    outcome["log"] = args.log
+    outcome["log"] = log
     print(json.dumps(outcome), flush=True)
     return 0 if outcome["end"] != "no arm request" else 1
 
@@ -73,7 +81,7 @@ def run_router(args) -> int:
     from stepmpc.link import open_session
 
     listen = args.listen or ["tcp/127.0.0.1:7447"]
-    session = open_session("router", listen, ())
+    session = open_session("router", listen, (), load_config(args.config).hardware.link.low_latency)
     print(f"stepmpc router: listening on {', '.join(listen)} (Ctrl-C to stop)", flush=True)
     try:
         while True:
@@ -88,14 +96,17 @@ def run_bench_link(args) -> int:
     if args.samples < 100:
         print("stepmpc bench link: --samples must be >= 100", file=sys.stderr)
         return 2
-    print_json(run(load_config(args.config), args.samples, args.seconds))
+    print_json(run(load_config(args.config), args.samples, args.seconds, args.config))
     return 0
 
 
 def run_rotor(args) -> int:
-    from .rotor import rotor_inertia_effect
+    from .rotor import rotor_inertia_effect, standing_error
 
-    result = rotor_inertia_effect(load_config(args.config).robot)
+    config = load_config(args.config)
+    result = rotor_inertia_effect(config.robot)
+    for mode, entry in result["modes"].items():
+        entry["standing_joint_error_rad"] = standing_error(config, mode)
     if args.json:
         print_json(result)
         return 0
@@ -105,4 +116,7 @@ def run_rotor(args) -> int:
     for i, name in enumerate(result["joints"]):
         print(f"  {name:<22}" + "".join(f"{v['ratio'][i]:11.2f}" for v in result["modes"].values()))
     print(f"  {'worst factor':<22}" + "".join(f"{v['worst_factor']:11.2f}" for v in result["modes"].values()))
+    print(f"  {'PD stand error [rad]':<22}" + "".join(f"{v['standing_joint_error_rad']:11.3f}"
+                                                     for v in result["modes"].values()))
+    print("  (largest joint error over the last 0.5 s of 2 s standing under joint PD kp 600, kd 10)")
     return 0

@@ -3,7 +3,10 @@
 Both processes open a session with `open_session` and exchange `stepmpc.messages` wire bytes on
 the key expressions below (`keys(robot_id)`). The default session is a loopback-only peer:
 multicast and gossip scouting off, explicit tcp endpoints on 127.0.0.1, so nothing reaches the
-network; endpoints come from `config/hardware.toml` [link].
+network; endpoints come from `config/hardware.toml` [link]. Across machines, either the runtime
+connects to the hardware's listen endpoint directly (peer mode), or both sides run in client
+mode and connect to a `stepmpc router` (Zenoh routes between clients, not between peers that
+have scouting off).
 
 Key expressions (ROBOT is the robot id of [link]):
 
@@ -45,9 +48,15 @@ def keys(robot_id: int) -> Keys:
                 ground_truth=f"{prefix}/tools/ground_truth")
 
 
-def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
-    """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447")."""
+def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
+                   low_latency: bool = True) -> zenoh.Config:
+    """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447").
+    `low_latency`: Zenoh's low-latency unicast transport (no batching, no QoS priorities; about
+    half the round trip on loopback, see `stepmpc bench link`); both ends of a link must agree."""
     config = zenoh.Config()
+    if low_latency:
+        config.insert_json5("transport/unicast/lowlatency", "true")
+        config.insert_json5("transport/unicast/qos/enabled", "false")
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
@@ -56,19 +65,24 @@ def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequ
     return config
 
 
-def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Session:
+def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
+                 low_latency: bool = True) -> zenoh.Session:
     """Open a Zenoh session (see `session_config`)."""
-    return zenoh.open(session_config(mode, listen, connect))
+    return zenoh.open(session_config(mode, listen, connect, low_latency))
 
 
-def hardware_session(link, listen: Sequence[str] | None = None) -> zenoh.Session:
-    """The hardware side's session from a [link] config: listens (override with `listen`)."""
-    return open_session(link.mode, link.listen if listen is None else listen, ())
+def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequence[str] = ()) -> zenoh.Session:
+    """The hardware side's session from a [link] config. Peer mode: listens on `listen` (default
+    [link] listen) and also connects to `connect`. Client mode (through a `stepmpc router`):
+    connects to `connect` (default [link] connect)."""
+    if link.mode == "client":
+        return open_session("client", (), list(connect) or link.connect, link.low_latency)
+    return open_session(link.mode, link.listen if listen is None else listen, connect, link.low_latency)
 
 
 def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
     """The runtime side's session from a [link] config: connects (override with `connect`)."""
-    return open_session(link.mode, (), link.connect if connect is None else connect)
+    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency)
 
 
 class Publisher:
