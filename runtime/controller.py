@@ -30,7 +30,7 @@ from .agf import AdaptiveGaitFrequency
 from .estimator import EstimatedState, StateEstimator
 from .gait import STAND, WALK, GaitPhase, GaitScheduler
 from .planner import LmpcPlanner, PlanSample, nominal_steps
-from .stepping import STRATEGIES, capture_point, capture_point_step, heading_matrix
+from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
 from .tsc import TaskSpaceController, TscReference
 
@@ -279,7 +279,12 @@ class Controller:
             # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
             # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
             com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-            self.step_target = np.array([*self.planner.plan.step1[:2], 0.0])
+            # The SRB model knows no legs: a step across the stance foot is clamped back (the
+            # stride limit's lateral_min), as are steps beyond the stride limit.
+            stance_xy, rot = stance[:2], heading_matrix(self.yaw_ref)
+            step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing,
+                                self.gait_cfg.stride_limit)
+            self.step_target = np.array([*(stance_xy + rot @ step), 0.0])
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
         target = swing_target(self.lift_off, self.step_target, landing_yaw, phase.elapsed, phase.duration,
                               self.gait_cfg.swing_height, self.gait_cfg.descent_speed)

@@ -17,6 +17,7 @@ from .config import ConfigError
 COMMAND_MODULES = [
     "stepmpc.commands",
     "stepmpc.codegen.cli",
+    "stepmpc.runtime.cli",
 ]
 
 
