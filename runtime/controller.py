@@ -32,7 +32,7 @@ from .gait import STAND, WALK, GaitPhase, GaitScheduler
 from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
-from .tsc import TaskSpaceController, TscReference
+from .tsc import TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
 
@@ -260,10 +260,10 @@ class Controller:
         torso = yaw_rotation(self.yaw_ref)
         omega_ref = np.array([0.0, 0.0, command.yaw_rate])
         if phase.mode == STAND:
-            weight = np.array([0.0, 0.0, mass * GRAVITY / 2, 0.0, 0.0, 0.0])
             return TscReference(contact=phase.contact, com_position=self.stand_com, com_velocity=np.zeros(3),
                                 com_acceleration=np.zeros(3), torso_rotation=torso, torso_angular_velocity=omega_ref,
-                                joint_positions=self.nominal_joints, wrench={s: weight for s in SIDES})
+                                joint_positions=self.nominal_joints,
+                                wrench=static_wrenches(self.stand_com, state.sole, mass))
         stance = state.sole[phase.stance]
         # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
         # point foot allows; stepping, not the stance leg, regulates the horizontal motion.

@@ -35,7 +35,7 @@ import pinocchio as pin
 import scipy.sparse as sp
 
 from stepmpc.config.tsc import TscConfig
-from stepmpc.model import SIDES, RobotModel
+from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 WRENCH = 6  # per foot: force (3) and moment (3)
 CONTACT_ROWS = (0, 1, 2, 4, 5)  # foot-frame rows of a line contact: no roll (Ding et al. 2022, sec. II-D)
@@ -119,6 +119,19 @@ def cone_bounds(in_contact: bool, fz_min: float, fz_max: float) -> tuple[np.ndar
     lower[5] = 0.0
     lower[0], upper[0] = (fz_min, fz_max) if in_contact else (0.0, 0.0)
     return lower, upper
+
+
+def static_wrenches(com: np.ndarray, soles: dict[str, np.ndarray], mass: float) -> dict[str, np.ndarray]:
+    """The wrenches (world axes, about each sole point) with which the feet hold the robot's
+    weight still, CoM at `com` (m, world), both feet standing at `soles` (m, world): the weight
+    split by the lever rule across the feet (a line foot takes no roll moment), each foot's pitch
+    moment placing its centre of pressure level with the CoM."""
+    left, right = soles["left"], soles["right"]
+    share = float(np.clip((com[1] - right[1]) / (left[1] - right[1]), 0.0, 1.0))
+    wrenches = {}
+    for side, fz in (("left", share * mass * GRAVITY), ("right", (1.0 - share) * mass * GRAVITY)):
+        wrenches[side] = np.array([0.0, 0.0, fz, 0.0, -(com[0] - soles[side][0]) * fz, 0.0])
+    return wrenches
 
 
 def _rotation_block(rotation: np.ndarray) -> np.ndarray:

@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 from stepmpc.model import GRAVITY, SIDES
-from stepmpc.runtime.tsc import FootTarget, TaskSpaceController, TscReference, cone_bounds, line_foot_cone
+from stepmpc.runtime.tsc import (FootTarget, TaskSpaceController, TscReference, cone_bounds, line_foot_cone,
+                                 static_wrenches)
 
 
 @pytest.fixture(scope="module")
@@ -16,11 +17,16 @@ def tsc(robot_model, config):
 
 
 def standing_reference(robot_model, q, contact, swing=None):
-    weight = robot_model.total_mass * GRAVITY / sum(contact.values())
+    com = robot_model.com(q)
+    if all(contact.values()):
+        wrench = static_wrenches(com, {s: robot_model.foot_placement(q, s).translation for s in SIDES},
+                                 robot_model.total_mass)
+    else:
+        wrench = {s: np.array([0, 0, robot_model.total_mass * GRAVITY, 0, 0, 0.0]) for s in SIDES if contact[s]}
     return TscReference(
-        contact=contact, com_position=robot_model.com(q), com_velocity=np.zeros(3), com_acceleration=np.zeros(3),
+        contact=contact, com_position=com, com_velocity=np.zeros(3), com_acceleration=np.zeros(3),
         torso_rotation=np.eye(3), torso_angular_velocity=np.zeros(3), joint_positions=q[7:].copy(),
-        wrench={s: np.array([0, 0, weight, 0, 0, 0.0]) for s in SIDES if contact[s]}, swing=swing or {})
+        wrench=wrench, swing=swing or {})
 
 
 def check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result):
@@ -88,8 +94,11 @@ def test_standing_robot_gets_gravity_compensating_torques(robot_model, tsc):
     assert np.abs(result.qdd).max() < 1e-2  # static: nothing to accelerate
     total = sum(result.wrench[s][:3] for s in SIDES)
     np.testing.assert_allclose(total, [0, 0, robot_model.total_mass * GRAVITY], atol=0.5)
-    # With qdd = 0 the torques are the gravity torques less the contact forces' share.
-    assert np.abs(result.tau).max() > 1.0  # the knees hold the weight
+    # The static wrenches are exactly what the QP chose: nothing to trade against them.
+    for side, wrench in ref.wrench.items():
+        np.testing.assert_allclose(result.wrench[side][[2, 4]], wrench[[2, 4]], atol=0.5)
+    # qdd = 0: eq. (14) reduces to tau = C_a - J_c,a^T w, gravity held by the joints.
+    assert np.abs(result.tau).max() > 1.0
 
 
 def test_single_support_with_a_swing_target_and_a_moving_state(robot_model, tsc):

@@ -1,0 +1,53 @@
+"""The LMPC planner's problem from the controller's quantities, its plan sampled for the TSC."""
+
+import numpy as np
+import pytest
+
+from stepmpc.model import GRAVITY
+from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
+
+
+@pytest.fixture(scope="module")
+def planner(config, robot_model):
+    foot = config.robot.foot
+    return LmpcPlanner(config.lmpc, robot_model.total_mass, foot.heel_length, foot.toe_length)
+
+
+def problem(planner, robot_model, velocity=(0.3, 0.0)):
+    mass = robot_model.total_mass
+    stance = np.array([0.0, -0.12, 0.0])
+    com = np.array([0.02, -0.06, 0.58])
+    eta = np.zeros(planner.horizon)
+    eta[5] = 1
+    first = np.array([0.1, 0.12, 0.0])
+    return planner.parameters(
+        com, np.array([*velocity, 0.0]), np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]),
+        eta, planner.cfg.nominal_ts, np.array(velocity), 0.58, 0.0, 0.0,
+        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25), [0.0, 0.0, 0.0])
+
+
+def test_reference_advances_at_the_commanded_velocity(planner, robot_model):
+    params = problem(planner, robot_model)
+    ts = planner.cfg.nominal_ts
+    np.testing.assert_allclose(np.diff(params.x_ref[:, 0]), 0.3 * ts)
+    np.testing.assert_allclose(params.x_ref[:, 6], 0.3)
+    np.testing.assert_allclose(params.x_ref[:, 2], 0.58)
+    np.testing.assert_allclose(params.x_t[12:15], [0.0, -0.12, 0.0])  # c: the stance sole
+    # The second nominal step: one stride further, back across by the step width.
+    np.testing.assert_allclose(params.nominal_steps[1], [0.1 + 0.3 * 0.3, 0.12 - 0.25, 0.0])
+
+
+def test_plan_starts_at_the_state_and_is_sampled_between_stages(planner, robot_model):
+    params = problem(planner, robot_model)
+    solution = planner.solve(params, now=1.0)
+    assert solution.status.usable, solution.status
+    np.testing.assert_allclose(solution.x[0], params.x_t, atol=1e-9)
+    start = planner.sample(1.0)
+    np.testing.assert_allclose(start.com, params.x_t[0:3], atol=1e-9)
+    ts = params.ts
+    half = planner.sample(1.0 + 0.5 * ts)
+    np.testing.assert_allclose(half.com, 0.5 * (solution.x[0, 0:3] + solution.x[1, 0:3]), atol=1e-9)
+    np.testing.assert_allclose(half.wrench, solution.u[0])
+    assert abs(solution.step1[2]) < 1e-6  # on the terrain plane z = 0
+    late = planner.sample(1.0 + 100 * ts)  # past the horizon: the plan's end holds
+    np.testing.assert_allclose(late.com, solution.x[-1, 0:3], atol=1e-9)
