@@ -80,3 +80,14 @@ def test_a_standing_robot_asked_to_walk_shifts_its_weight_first(config, robot_mo
 def test_unknown_strategy_is_refused(config):
     with pytest.raises(ValueError, match="cp-sideways"):
         Controller(config, "cp-sideways")
+
+
+def test_the_controller_never_imports_pybullet():
+    import subprocess
+    import sys
+
+    code = ("import sys, stepmpc.runtime.controller, stepmpc.runtime.planner, stepmpc.runtime.cli; "
+            "bad = sorted(m for m in ('pybullet', 'stepmpc.sim', 'stepmpc.sim.emulator') if m in sys.modules); "
+            "print(bad); sys.exit(1 if bad else 0)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
