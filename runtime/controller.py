@@ -186,8 +186,11 @@ class Controller:
                 self.stand_com = None
         else:
             swing = gait.phase().swing
+            # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
+            # capture point inside the support of both feet (with the landing foot down).
             want_stop = (not self._walk_requested(command)
-                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed)
+                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
+                         and self._capture_outside_feet(state) is None)
             if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
                 self.counters.touchdowns += 1
                 self._trim_velocity(state, command)

@@ -50,3 +50,12 @@ def test_turns_on_the_spot(config):
     assert result.fall is None, result.fall
     assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < 0.04
     assert np.linalg.norm(result.mean_velocity(3.0, 6.0)) < 0.1
+
+
+def test_comes_to_stand_when_the_command_returns_to_zero(config):
+    result = run(config, "stand", 6.0, command=lambda t: VelocityCommand(forward=0.4) if 0.5 <= t < 2.5
+                 else VelocityCommand())
+    assert result.fall is None, result.fall
+    assert result.controller.counters.touchdowns > 4  # it walked
+    assert result.controller.gait.mode == "stand"  # and stands again, both feet down
+    assert np.linalg.norm(result.mean_velocity(5.0, 6.0)) < 0.01
