@@ -207,6 +207,9 @@ class Controller:
         sideways sway cancels) against the command, integrated into the stride command (the LIPM's
         stride offsets are only a model of the robot)."""
         self._touchdowns = self._touchdowns[-2:] + [(self._last_time, state.com[:2].copy())]
+        if not self._walk_requested(command):  # recovering from a push: the stepping, not a trim
+            self.velocity_trim[:] = 0.0
+            return
         if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
             (t0, p0), _, (t1, p1) = self._touchdowns
             mean = heading_matrix(self.yaw_ref).T @ ((p1 - p0) / (t1 - t0))

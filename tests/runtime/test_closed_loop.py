@@ -59,3 +59,13 @@ def test_comes_to_stand_when_the_command_returns_to_zero(config):
     assert result.controller.counters.touchdowns > 4  # it walked
     assert result.controller.gait.mode == "stand"  # and stands again, both feet down
     assert np.linalg.norm(result.mean_velocity(5.0, 6.0)) < 0.01
+
+
+def test_recovers_from_the_papers_push_by_stepping(config):
+    # 140 N forward for 0.2 s at the top of the torso from t = 1 s (28 N s), zero velocity command.
+    result = run(config, "push", 3.5, strategy="cp-bounded")
+    assert result.fall is None, result.fall
+    assert result.controller.counters.touchdowns >= 2  # it had to step
+    assert result.base[:, 0].max() > 0.3  # and was pushed well beyond its feet
+    assert result.controller.gait.mode == "stand"  # then comes to rest on both feet
+    assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02

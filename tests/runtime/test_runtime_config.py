@@ -70,7 +70,7 @@ def test_stride_limit_lateral_bounds_inverted(config_copy):
 
 
 def test_gait_frequency_range_excluding_the_nominal(config_copy):
-    refused(config_copy, "gait", "gait.toml", "k_max = 1.4", "k_max = 0.9", "adaptive_frequency.k_max", ">= 1.0")
+    refused(config_copy, "gait", "gait.toml", "k_max = 1.8", "k_max = 0.9", "adaptive_frequency.k_max", ">= 1.0")
 
 
 def test_gait_frequency_rate_bound_of_wrong_sign(config_copy):
