@@ -1,11 +1,14 @@
-"""Command `stepmpc runtime`: the controller process on the Zenoh link."""
+"""Commands `stepmpc runtime` (the controller process on the Zenoh link) and
+`stepmpc bench controller` (its per-tick compute, in-process)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import sys
 
+from stepmpc.cli import bench_subparsers, print_json
 from stepmpc.config import ConfigError, load_config
 from stepmpc.messages import VelocityCommand
 
@@ -26,6 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="with --forward: yaw rate, rad/s, positive counter-clockwise")
     runtime.add_argument("--log", metavar="PATH", default=None, help="runtime log (.npz; default: none)")
     runtime.set_defaults(func=run_runtime)
+
+    bench = bench_subparsers(subparsers).add_parser(
+        "controller", help="time Controller.step (estimator, gait, LMPC, TSC) against the emulator, lockstep")
+    bench.add_argument("--scenario", default="walk", help="scenario name in config/scenarios (default: walk)")
+    bench.add_argument("--seconds", type=float, default=10.0, help="simulated time, s (default: 10)")
+    bench.add_argument("--strategy", choices=STRATEGIES, default="cp-bounded", help="stepping strategy")
+    bench.set_defaults(func=run_bench)
 
 
 def fixed_velocity(args) -> VelocityCommand | None:
@@ -51,3 +61,13 @@ def run_runtime(args) -> int:
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
     return 1 if stats.disarmed_unhealthy else 0
+
+
+def run_bench(args) -> int:
+    from .bench import run
+
+    if not args.seconds > 0.0:
+        print(f"stepmpc bench controller: --seconds must be > 0 (got {args.seconds})", file=sys.stderr)
+        return 2
+    print_json(run(load_config(args.config), args.scenario, args.seconds, args.strategy))
+    return 0

@@ -30,9 +30,9 @@ from .agf import AdaptiveGaitFrequency
 from .estimator import EstimatedState, StateEstimator
 from .gait import STAND, WALK, GaitPhase, GaitScheduler
 from .planner import LmpcPlanner, PlanSample, nominal_steps
-from .stepping import STRATEGIES, capture_point, capture_point_step, heading_matrix
+from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
-from .tsc import TaskSpaceController, TscReference
+from .tsc import TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
 
@@ -186,8 +186,11 @@ class Controller:
                 self.stand_com = None
         else:
             swing = gait.phase().swing
+            # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
+            # capture point inside the support of both feet (with the landing foot down).
             want_stop = (not self._walk_requested(command)
-                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed)
+                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
+                         and self._capture_outside_feet(state) is None)
             if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
                 self.counters.touchdowns += 1
                 self._trim_velocity(state, command)
@@ -204,6 +207,9 @@ class Controller:
         sideways sway cancels) against the command, integrated into the stride command (the LIPM's
         stride offsets are only a model of the robot)."""
         self._touchdowns = self._touchdowns[-2:] + [(self._last_time, state.com[:2].copy())]
+        if not self._walk_requested(command):  # recovering from a push: the stepping, not a trim
+            self.velocity_trim[:] = 0.0
+            return
         if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
             (t0, p0), _, (t1, p1) = self._touchdowns
             mean = heading_matrix(self.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
@@ -260,10 +266,10 @@ class Controller:
         torso = yaw_rotation(self.yaw_ref)
         omega_ref = np.array([0.0, 0.0, command.yaw_rate])
         if phase.mode == STAND:
-            weight = np.array([0.0, 0.0, mass * GRAVITY / 2, 0.0, 0.0, 0.0])
             return TscReference(contact=phase.contact, com_position=self.stand_com, com_velocity=np.zeros(3),
                                 com_acceleration=np.zeros(3), torso_rotation=torso, torso_angular_velocity=omega_ref,
-                                joint_positions=self.nominal_joints, wrench={s: weight for s in SIDES})
+                                joint_positions=self.nominal_joints,
+                                wrench=static_wrenches(self.stand_com, state.sole, mass))
         stance = state.sole[phase.stance]
         # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
         # point foot allows; stepping, not the stance leg, regulates the horizontal motion.
@@ -279,7 +285,12 @@ class Controller:
             # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
             # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
             com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-            self.step_target = np.array([*self.planner.plan.step1[:2], 0.0])
+            # The SRB model knows no legs: a step across the stance foot is clamped back (the
+            # stride limit's lateral_min), as are steps beyond the stride limit.
+            stance_xy, rot = stance[:2], heading_matrix(self.yaw_ref)
+            step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing,
+                                self.gait_cfg.stride_limit)
+            self.step_target = np.array([*(stance_xy + rot @ step), 0.0])
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
         target = swing_target(self.lift_off, self.step_target, landing_yaw, phase.elapsed, phase.duration,
                               self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
