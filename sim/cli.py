@@ -72,6 +72,7 @@ def run_sim(args) -> int:
     finally:
         node.close()
     outcome["state_source"] = "oracle" if args.oracle else "sensors"
+    outcome["wall_time_s"] = node.run_wall_time
     outcome["log"] = log
     print(json.dumps(outcome), flush=True)
     return 0 if outcome["end"] != "no arm request" else 1

@@ -55,6 +55,7 @@ class EmulatorNode:
         self.robot_id = link.robot_id
         self.keys = keys(self.robot_id)
         self.inbox: queue.Queue = queue.Queue()
+        self.run_wall_time: float | None = None  # s, from arming to the end of the run
         self.counters = Counters()
         self.recorder = SessionRecorder({
             "scenario": emulator.scenario.name, "seed": emulator.seed,
@@ -208,6 +209,8 @@ class EmulatorNode:
                 self.recorder.event(em.seq, em.time, f"fall: {em.fall.reason}")
                 end = "fall"
                 break
+        # Wall time of the armed run: printed by `stepmpc sim`, never logged (logs are deterministic).
+        self.run_wall_time = time.perf_counter() - start
         return self._finish(end)
 
     def _finish(self, end: str) -> dict:

@@ -110,6 +110,15 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait()
 
 
+def _armed_wall_time(sim_output: Path) -> float | None:
+    """The emulator's wall time from arming to the end (s), from its closing JSON line."""
+    lines = sim_output.read_text().strip().splitlines()
+    try:
+        return json.loads(lines[-1]).get("wall_time_s") if lines else None
+    except (json.JSONDecodeError, AttributeError):
+        return None
+
+
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
                 config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
@@ -168,7 +177,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     if (out / "runtime.npz").exists():
         with np.load(out / "runtime.npz", allow_pickle=False) as data:
             runtime_log = {name: data[name] for name in data.files}
-    summary = summarize(emulator_log, runtime_log, controller, wall)
+    summary = summarize(emulator_log, runtime_log, controller, _armed_wall_time(out / "sim.out") or wall)
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
     write_summary(summary, out / "summary.json")
     if plots:

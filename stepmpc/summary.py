@@ -4,7 +4,8 @@ the link) and the runtime's (its estimate and compute times).
 All figures SI: distances in m, velocities in m/s, times in s (compute times in microseconds),
 angles in degrees where the key says `_deg`. The base height deviation is measured from the
 base height at the start (the nominal stance); the final speed is the mean horizontal CoM
-velocity over the last 0.5 s. The forward velocity is measured in the heading
+velocity over the last 0.5 s. The real-time factor is simulated seconds per wall second of the
+emulator's armed run (process start-up excluded). The forward velocity is measured in the heading
 frame of the robot at the start of the window, over the window where the scenario commands a
 non-zero forward velocity, from `SETTLE_S` after the command starts (the stand-to-walk
 transition is not tracking).
