@@ -4,13 +4,14 @@ Each hardware tick it estimates the state from the sensor packet (`estimator`), 
 (`gait`, with the adaptive frequency of `agf`), plans the swing foot's step (`stepping`: capture
 point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
 references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O, no threads,
-no clock: time is the packets' hardware time. Units SI; world frame x forward, y left, z up;
-the terrain is the plane z = 0.
+no clock in the logic: time is the packets' hardware time (the wall clock only times the QPs for
+`counters`). Units SI; world frame x forward, y left, z up; the terrain is the plane z = 0.
 
 Faults. A packet whose seq is not newer than the last one, or that carries non-finite values or
 wrong sizes, is not used: the previous command is returned and `counters.rejected_packets`
 counts it. A TSC QP that fails or does not converge is counted (`counters.qp_failures`) and the
-previous torques are sent again.
+previous torques are sent again. An LMPC solve that is not usable is counted
+(`counters.lmpc_failures`) and the previous plan is read further along in time.
 """
 
 from __future__ import annotations

@@ -3,7 +3,6 @@
 import dataclasses
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from stepmpc.messages import DriveMode, SensorPacket, VelocityCommand
