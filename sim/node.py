@@ -38,14 +38,16 @@ ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before g
 class Counters:
     rejected: int = 0
     deadline_misses: int = 0
+    overruns: int = 0  # realtime: ticks the emulator itself started more than one period late
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
 class EmulatorNode:
-    """An `Emulator` behind the Zenoh link. `listen` overrides the [link] endpoints."""
+    """An `Emulator` behind the Zenoh link. `listen` overrides the [link] listen endpoints;
+    `connect` adds endpoints to connect to (a router)."""
 
     def __init__(self, emulator: Emulator, lockstep: bool = True, oracle: bool = False,
-                 listen: list[str] | None = None):
+                 listen: list[str] | None = None, connect: list[str] = ()):
         self.emulator = emulator
         self.lockstep = lockstep
         self.oracle = oracle
@@ -60,7 +62,7 @@ class EmulatorNode:
             "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
             "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,
             "rotor_inertia": emulator.hw.rotor_inertia})
-        self.session = hardware_session(link, listen)
+        self.session = hardware_session(link, listen, connect)
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
         self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
@@ -110,7 +112,7 @@ class EmulatorNode:
         em = self.emulator
         return EmulatorStatus(seq=em.seq, hw_time=em.time, drive_mode=int(em.drive_mode),
                               watchdog_trips=em.watchdog_trips, deadline_misses=self.counters.deadline_misses,
-                              rejected_messages=self.counters.rejected,
+                              rejected_messages=self.counters.rejected + em.rejected_commands,
                               last_command_seq=getattr(em, "applied_seq", -1), fallen=em.fallen,
                               fall_time=em.fall.time if em.fall else -1.0)
 
@@ -150,9 +152,12 @@ class EmulatorNode:
         em = self.emulator
         fresh = False
         for command in commands:
+            refused = em.rejected_commands
             if em.receive(command):
                 self.recorder.record("command", command, arrival_tick=em.seq)
                 fresh = fresh or command.seq >= em.seq
+            elif em.rejected_commands > refused:
+                self.recorder.fault(em.seq, "drivers", f"command {command.seq} refused (negative gains)")
         return fresh
 
     def run(self, duration: float | None = None) -> dict:
@@ -184,6 +189,8 @@ class EmulatorNode:
                 delay = start + (em.seq + 1) * period - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
+                elif delay < -period:
+                    self.counters.overruns += 1
                 fresh = self._receive(self._drain()) or fresh
             if not fresh and em.drive_mode == DriveMode.ARMED:
                 with self.counters.lock:
@@ -208,7 +215,9 @@ class EmulatorNode:
         outcome = {"end": end, "ticks": em.seq, "time": em.time, "fallen": em.fallen,
                    "fall_time": em.fall.time if em.fall else None, "fall_reason": em.fall.reason if em.fall else None,
                    "watchdog_trips": em.watchdog_trips, "deadline_misses": self.counters.deadline_misses,
-                   "rejected_messages": self.counters.rejected}
+                   "rejected_messages": self.counters.rejected + em.rejected_commands}
+        if not self.lockstep:
+            outcome["overruns"] = self.counters.overruns
         self.recorder.event(em.seq, em.time, f"end: {end}")
         self.recorder.meta["outcome"] = outcome
         return outcome
