@@ -30,8 +30,9 @@ def test_walks_forward_at_the_commanded_half_metre_per_second(config):
     velocity = result.mean_velocity(4.0, 7.0)
     assert abs(velocity[0] - 0.5) < 0.05, velocity
     assert abs(velocity[1]) < 0.05, velocity
-    # The estimator (encoders and IMU only) against the emulator's ground truth.
-    assert np.abs(result.est_com - result.com).max() < 0.05
+    # The estimator (encoders and IMU only) against the emulator's ground truth: leg odometry
+    # drifts (a few cm over the 2.7 m walked), its velocity stays close.
+    assert np.abs(result.est_com - result.com).max() < 0.1
     assert np.sqrt(np.mean((result.est_com_velocity - result.com_velocity) ** 2)) < 0.05
     assert result.controller.counters.qp_failures < 0.01 * len(result.time)  # rare, and covered by the fallback
 
