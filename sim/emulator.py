@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet
 
-from stepmpc.config import Config
+from stepmpc.config import Config, ConfigError
 from stepmpc.config.scenario import Scenario, load_scenario
 from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState, SensorPacket,
                               VelocityCommand)
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 from .body import PybulletBody
-from .rotor import apply_rotor_inertia
+from .rotor import emulator_robot
 from .terrain import load_terrain
 
 
@@ -46,6 +46,11 @@ def _quat_multiply(a, b) -> np.ndarray:
     bx, by, bz, bw = b
     return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def _cross(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
@@ -66,6 +71,11 @@ class Emulator:
         self.hw = config.hardware
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.seed = seed
+        links = {link.name for link in self.robot.links}
+        for i, push in enumerate(self.scenario.pushes):
+            if push.link not in links:
+                raise ConfigError(f"scenario {self.scenario.name}", f"push[{i}].link",
+                                  f"no link named {push.link!r} in the robot")
         self.model = RobotModel(self.robot)
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         self.dt_physics = 1.0 / self.hw.physics_rate
@@ -85,14 +95,14 @@ class Emulator:
                                            deterministicOverlappingPairs=1, physicsClientId=c)
         contact = self.hw.contact
         self.ground = load_terrain(self.scenario.terrain, c, contact.lateral_friction, contact.spinning_friction)
-        self.body = PybulletBody(self.robot, c)
+        # The rotors ride on their links in PyBullet (see sim/rotor.py); Pinocchio has armature.
+        self.body = PybulletBody(emulator_robot(self.robot, self.hw.rotor_inertia), c)
         for index in self.body.link_index.values():
             # No link damping (light links go unstable with it); contact as the ground's.
             pybullet.changeDynamics(self.body.id, index, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
                                     lateralFriction=contact.lateral_friction,
                                     spinningFriction=contact.spinning_friction, rollingFriction=0.0,
                                     restitution=0.0, physicsClientId=c)
-        self.rotor_dropped = apply_rotor_inertia(self.body, self.hw.rotor_inertia)
         self.foot_index = {side: self.body.link_index[f"{side}_foot"] for side in SIDES}
         self.link_masses = np.array([self.body.link_mass(n) for n in self.body.link_index])
         self.link_indices = [i for i in self.body.link_index.values() if i >= 0]
@@ -127,12 +137,13 @@ class Emulator:
         self.last_valid_tick = 0  # tick of the last valid command (or of arming)
         self.last_received_seq = -1
         self.watchdog_trips = 0
-        self.deadline_misses = 0
+        self.rejected_commands = 0
         self.applied_torque = np.zeros(len(self.body.joint_ids))
         self.push_force = np.zeros(3)
         self.push_point = np.zeros(3)
         self.gyro_bias = np.zeros(3)
         self.accel_bias = np.zeros(3)
+        self.orientation_bias = np.zeros(3)
         self.fall: FallInfo | None = None
         self._base_velocity_prev = self._base_origin_velocity()[0]
         self.base_acceleration = np.zeros(3)
@@ -166,8 +177,16 @@ class Emulator:
 
     def receive(self, command: JointCommand) -> bool:
         """A command arrives before the next tick is simulated. Stale ones (seq not newer than the
-        last) are refused. Returns whether it was accepted."""
+        last), and ones the drivers cannot take (arrays of the wrong size, NaN or infinity,
+        negative gains) are refused and counted in `rejected_commands`. Returns whether it was
+        accepted."""
         if command.seq <= self.last_received_seq:
+            return False
+        arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
+        n = len(self.body.joint_ids)
+        if (any(np.shape(a) != (n,) or not np.all(np.isfinite(a)) for a in arrays)
+                or np.any(command.kp < 0) or np.any(command.kd < 0)):
+            self.rejected_commands += 1
             return False
         self.last_received_seq = command.seq
         self.last_valid_tick = self.seq
@@ -212,7 +231,7 @@ class Emulator:
         v_com, w = np.array(v_com), np.array(w)
         pos, rot = self.body.base_pose()
         com = np.array(pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=self.client)[0])
-        return v_com + np.cross(w, pos - com), w
+        return v_com + _cross(w, pos - com), w
 
     def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
         """The push acting at time t (s): force (N, world), link index, point (m, world)."""
@@ -240,7 +259,8 @@ class Emulator:
             if self.push_force.any():
                 pybullet.applyExternalForce(self.body.id, link, self.push_force.tolist(), self.push_point.tolist(),
                                             pybullet.WORLD_FRAME, physicsClientId=self.client)
-            v_before = self._base_origin_velocity()[0]
+            if step == self.substeps - 1:
+                v_before = self._base_origin_velocity()[0]
             pybullet.stepSimulation(physicsClientId=self.client)
         self.base_acceleration = (self._base_origin_velocity()[0] - v_before) / self.dt_physics
         self.applied_torque = tau
@@ -267,6 +287,7 @@ class Emulator:
         root_dt = math.sqrt(self.hw.tick_period)
         self.gyro_bias += self.rng.normal(0.0, self.hw.imu.gyro_bias_walk * root_dt, 3)
         self.accel_bias += self.rng.normal(0.0, self.hw.imu.accel_bias_walk * root_dt, 3)
+        self.orientation_bias += self.rng.normal(0.0, self.hw.imu.orientation_bias_walk * root_dt, 3)
 
     def sensor_packet(self) -> SensorPacket:
         """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
@@ -282,7 +303,8 @@ class Emulator:
         gyro = rot.T @ w_world + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
         specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
         accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
-        imu_quat = _quat_multiply(quat, _small_rotation(rng.normal(0.0, imu.orientation_std, 3)))
+        error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
+        imu_quat = _quat_multiply(quat, _small_rotation(error))
         return SensorPacket(seq=self.seq, hw_time=self.time, drive_mode=int(self.drive_mode),
                             last_command_seq=getattr(self, "applied_seq", -1), joint_position=q_meas,
                             joint_velocity=qd_meas, joint_torque=self.applied_torque.copy(),
@@ -328,10 +350,11 @@ class Emulator:
                 f = (cp[9] * np.array(cp[7]) + cp[10] * np.array(cp[11]) + cp[12] * np.array(cp[13]))
                 contact[i] = 1.0
                 wrench[i, :3] += f
-                wrench[i, 3:] += np.cross(np.array(cp[5]) - sole_point, f)
+                wrench[i, 3:] += _cross(np.array(cp[5]) - sole_point, f)
         return GroundTruth(
             seq=self.seq, hw_time=self.time, base_position=pos, base_quat_xyzw=np.array(self.body._quat_from_matrix(rot)),
             base_linear_velocity=v, base_angular_velocity=w, base_linear_acceleration=self.base_acceleration.copy(),
             com_position=m @ coms / m.sum(), com_velocity=m @ vels / m.sum(), joint_position=q, joint_velocity=qd,
             contact=contact, foot_wrench=wrench, push_force=self.push_force.copy(), push_point=self.push_point.copy(),
-            imu_gyro_bias=self.gyro_bias.copy(), imu_accel_bias=self.accel_bias.copy())
+            imu_gyro_bias=self.gyro_bias.copy(), imu_accel_bias=self.accel_bias.copy(),
+            imu_orientation_bias=self.orientation_bias.copy())

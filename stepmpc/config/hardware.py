@@ -28,6 +28,7 @@ class ImuNoise:
     accel_std: float = field(metadata=check(ge=0.0, unit="m/s^2"))
     accel_bias_walk: float = field(metadata=check(ge=0.0, unit="m/s^2/sqrt(s)"))
     orientation_std: float = field(metadata=check(ge=0.0, unit="rad", doc="per-axis orientation error"))
+    orientation_bias_walk: float = field(metadata=check(ge=0.0, unit="rad/sqrt(s)", doc="orientation drift"))
 
 
 @dataclass(frozen=True)
@@ -48,17 +49,24 @@ class Contact:
 
 @dataclass(frozen=True)
 class Link:
-    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints)."""
+    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints).
+    Peer mode: the hardware side listens on `listen`, the runtime connects to `connect`. Client
+    mode (through `stepmpc router`): both sides connect to `connect`; `listen` is unused."""
 
     mode: Literal["peer", "client"]
     listen: tuple[str, ...]
     connect: tuple[str, ...]
     robot_id: int = field(metadata=check(ge=0, le=65535))
+    low_latency: bool = True  # Zenoh's low-latency unicast transport (no batching, no QoS); both ends must agree
 
     def validate(self) -> None:
         for endpoint in self.listen + self.connect:
             if "/" not in endpoint:
                 raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT")
+        if not self.connect:
+            raise ValueError("connect must name at least one endpoint (the runtime connects there)")
+        if self.mode == "peer" and not self.listen:
+            raise ValueError("in peer mode the hardware side needs a listen endpoint")
 
 
 @dataclass(frozen=True)

@@ -63,18 +63,21 @@ def test_sensor_noise_matches_configured_std(config):
         specific_force = rot.T @ (em.base_acceleration + np.array([0.0, 0.0, 9.81]))
         accel_err = np.array([p.imu_linear_acceleration for p in samples + more]) - specific_force
         # The bias random walk: increments over 3400 ticks (10k samples over 3 axes).
-        biases = []
+        biases, tilts = [], []
         for _ in range(3400):
             em.tick()
-            biases.append(em.ground_truth().imu_gyro_bias)
+            truth = em.ground_truth()
+            biases.append(truth.imu_gyro_bias)
+            tilts.append(truth.imu_orientation_bias)
     finally:
         em.close()
     assert np.std(q_err) == pytest.approx(hw.encoder.position_std, rel=0.1)
     assert np.std(qd_err) == pytest.approx(hw.encoder.velocity_std, rel=0.1)
     assert np.std(gyro_err) == pytest.approx(hw.imu.gyro_std, rel=0.1)
     assert np.std(accel_err) == pytest.approx(hw.imu.accel_std, rel=0.1)
-    steps = np.diff(np.array(biases), axis=0)
-    assert np.std(steps) == pytest.approx(hw.imu.gyro_bias_walk * np.sqrt(hw.tick_period), rel=0.1)
+    for series, walk in ((biases, hw.imu.gyro_bias_walk), (tilts, hw.imu.orientation_bias_walk)):
+        steps = np.diff(np.array(series), axis=0)
+        assert np.std(steps) == pytest.approx(walk * np.sqrt(hw.tick_period), rel=0.1)
 
 
 def test_encoder_quantisation(config):
@@ -117,5 +120,54 @@ def test_in_process_watchdog_and_rearm(config):
         assert em.watchdog_trips == 1
         em.arm()
         assert em.tick(JointCommand(seq=em.seq)).drive_mode == DriveMode.ARMED
+    finally:
+        em.close()
+
+
+def test_oracle_state_noise(config):
+    em = Emulator(config, "stand", seed=2)
+    try:
+        em.reset()
+        truth = em.ground_truth()
+        states = [em.oracle_state() for _ in range(4000)]
+    finally:
+        em.close()
+    oracle = config.hardware.oracle
+    position = np.array([s.base_position for s in states]) - truth.base_position
+    velocity = np.array([s.base_linear_velocity for s in states]) - truth.base_linear_velocity
+    assert np.std(position) == pytest.approx(oracle.position_std, rel=0.1)
+    assert np.std(velocity) == pytest.approx(oracle.velocity_std, rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["stand", "walk", "push", "wavefield", "slope"])
+def test_every_scenario_starts_standing_on_its_terrain(config, name):
+    em = Emulator(config, name, seed=0)
+    try:
+        packet = em.reset()
+        em.arm()
+        for _ in range(50):
+            packet = em.tick(JointCommand(seq=packet.seq, q_des=config.robot.nominal_joint_vector(),
+                                          kp=np.full(18, 600.0), kd=np.full(18, 10.0)))
+        truth = em.ground_truth()
+        assert truth.contact.tolist() == [1.0, 1.0] and not em.fallen
+        assert em.velocity_command().forward == em.scenario.velocity_at(em.time).forward
+    finally:
+        em.close()
+
+
+def test_commands_the_drivers_cannot_take_are_refused(config):
+    em = Emulator(config, "stand", seed=0)
+    try:
+        em.reset()
+        em.arm()
+        bad_gain = JointCommand(seq=1, kp=np.full(18, -1.0))
+        nan = JointCommand(seq=2)
+        nan.tau_ff[3] = np.nan
+        short = JointCommand(seq=3, q_des=np.zeros(17))
+        assert not any(em.receive(c) for c in (bad_gain, nan, short))
+        assert em.rejected_commands == 3
+        assert em.receive(JointCommand(seq=4)) and not em.receive(JointCommand(seq=4))  # stale
+        em.tick()
+        assert np.isfinite(em.ground_truth().base_position).all()
     finally:
         em.close()
