@@ -1,0 +1,59 @@
+"""`stepmpc session`: the emulator and the runtime as two processes over Zenoh, in lockstep,
+with the emulated hardware's sensor noise and latency. Shortened versions of the runtime's
+acceptance criteria, checked from summary.json (issue: the runtime, criterion 5)."""
+
+import json
+
+import pytest
+
+from stepmpc.session import run_session
+
+CONTROLLER = "cp-bounded"  # the strategy whose sessions are checked here
+
+
+@pytest.fixture(scope="module")
+def stand_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("stand")
+    run_session("stand", CONTROLLER, out_dir=out, duration=4.0, progress=None)
+    return out
+
+
+@pytest.fixture(scope="module")
+def stand(stand_dir):
+    return json.loads((stand_dir / "summary.json").read_text())
+
+
+def test_session_writes_its_outputs(stand_dir):
+    out = stand_dir
+    for name in ("emulator.npz", "runtime.npz", "summary.json", "path.png", "pitch.png", "velocity.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "controller", "seed", "survived", "fall_time", "duration_s", "distance_m",
+                "mean_forward_velocity", "commanded_forward_velocity", "max_tilt_deg", "steps", "lmpc_solve_us",
+                "tsc_us", "deadline_misses", "rejected_packets", "qp_failures", "estimation_error",
+                "realtime_factor"):
+        assert key in summary, key
+    assert summary["exit_codes"] == {"sim": 0, "runtime": 0}
+
+
+def test_stands_at_nominal_height(stand):
+    assert stand["survived"]
+    assert stand["duration_s"] == pytest.approx(4.0, abs=0.01)
+    assert stand["max_base_height_deviation_m"] < 0.02
+    assert stand["qp_failures"] == 0 and stand["rejected_packets"] == 0
+    assert stand["estimation_error"]["tilt_deg"] < 1.0
+
+
+def test_walks_forward_at_the_commanded_velocity(tmp_path):
+    summary = run_session("walk", CONTROLLER, out_dir=tmp_path, duration=7.0, plots=False, progress=None)
+    assert summary["survived"]
+    assert summary["commanded_forward_velocity"] == pytest.approx(0.5)
+    assert summary["mean_forward_velocity"] == pytest.approx(0.5, rel=0.10)
+    assert summary["steps"] >= 10
+
+
+def test_recovers_from_the_papers_push(tmp_path):
+    summary = run_session("push", CONTROLLER, out_dir=tmp_path, duration=4.5, plots=False, progress=None)
+    assert summary["survived"], summary
+    assert summary["steps"] >= 1
+    assert summary["final_speed_mps"] < 0.15
