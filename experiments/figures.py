@@ -22,20 +22,30 @@ COLOURS = {"lmpc": "tab:blue", "cp-unbounded": "tab:orange", "cp-bounded": "tab:
 
 
 def _load(session_dir: Path):
+    """(emulator log or None, runtime log dict or None) of a session directory."""
     from stepmpc.sim.log import read_log
 
-    log = read_log(Path(session_dir) / "emulator.npz")
+    session_dir = Path(session_dir)
+    log = read_log(session_dir / "emulator.npz") if (session_dir / "emulator.npz").exists() else None
     runtime = None
-    if (Path(session_dir) / "runtime.npz").exists():
-        with np.load(Path(session_dir) / "runtime.npz", allow_pickle=False) as data:
+    if (session_dir / "runtime.npz").exists():
+        with np.load(session_dir / "runtime.npz", allow_pickle=False) as data:
             runtime = {name: data[name] for name in data.files}
     return log, runtime
+
+
+def _mark_end(ax, time: np.ndarray, values: np.ndarray, colour) -> None:
+    finite = np.flatnonzero(np.isfinite(values))
+    if finite.size:
+        ax.plot(time[finite[-1]], values[finite[-1]], "x", color=colour or "k", ms=11, mew=2.5)
 
 
 def push_comparison_figure(sessions: dict[str, Path], config, direction: tuple[float, float], path: Path,
                            title: str) -> Path:
     """Write the Fig. 2-style figure for sessions by label (the label's first word is the
-    controller; 'lmpc' gives panel a); `direction` is the push's unit vector in x-y."""
+    controller; 'lmpc' gives panel a); `direction` is the push's unit vector in x-y. A session
+    without an emulator log (its controller disarmed itself and the emulator was stopped) is
+    drawn from the runtime's estimate, dashed, and counts as fallen."""
     plt = _pyplot()
     fig, (ax_path, ax_pitch, ax_step) = plt.subplots(3, 1, figsize=(7.5, 9.5))
     ax_step.sharex(ax_pitch)
@@ -45,10 +55,17 @@ def push_comparison_figure(sessions: dict[str, Path], config, direction: tuple[f
         controller = label.split()[0]
         colour = COLOURS.get(controller)
         log, runtime = _load(session_dir)
-        truth = log["truth"]
-        time = truth["hw_time"]
-        interval = interval or push_interval(truth)
-        if controller == "lmpc" and ax_path.get_title() == "":
+        if log is not None:
+            truth = log["truth"]
+            time, pitch = truth["hw_time"], pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))
+            fell, style = bool(log.meta.get("outcome", {}).get("fallen")), "-"
+            interval = interval or push_interval(truth)
+        elif runtime is not None:
+            time, pitch = runtime["estimate/hw_time"], pitch_deg(runtime["estimate/rotation"])
+            fell, style, label = True, "--", f"{label}: estimate (disarmed itself)"
+        else:
+            continue
+        if log is not None and controller == "lmpc" and ax_path.get_title() == "":
             com = truth["com_position"]
             ax_path.plot(com[:, 0], com[:, 1], color="tab:blue", label="CoM")
             for step in footsteps(truth, config):
@@ -57,18 +74,14 @@ def push_comparison_figure(sessions: dict[str, Path], config, direction: tuple[f
                 mid = 0.5 * (step["heel"] + step["toe"])
                 ax_path.plot(mid[0], mid[1], "s", color="tab:red", ms=4)
             ax_path.set_title(f"(a) {label}: CoM path and footsteps")
-        pitch = pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))
-        ax_pitch.plot(time, pitch, color=colour, label=label)
-        if log.meta.get("outcome", {}).get("fallen"):
-            ax_pitch.plot(time[-1], pitch[-1], "x", color=colour or "k", ms=11, mew=2.5)
+        ax_pitch.plot(time, pitch, style, color=colour, label=label)
+        if fell:
+            _mark_end(ax_pitch, time, pitch, colour)
         if runtime is not None and "estimate/step_target" in runtime:
-            planned = runtime["estimate/step_target"][:, :2] - runtime["estimate/com_position"][:, :2]
-            ax_step.plot(runtime["estimate/hw_time"], planned @ unit, color=colour, label=label)
-            if log.meta.get("outcome", {}).get("fallen"):
-                finite = np.flatnonzero(np.isfinite(planned @ unit))
-                if finite.size:
-                    ax_step.plot(runtime["estimate/hw_time"][finite[-1]], (planned @ unit)[finite[-1]], "x",
-                                 color=colour or "k", ms=11, mew=2.5)
+            planned = (runtime["estimate/step_target"][:, :2] - runtime["estimate/com_position"][:, :2]) @ unit
+            ax_step.plot(runtime["estimate/hw_time"], planned, style, color=colour, label=label)
+            if fell:
+                _mark_end(ax_step, runtime["estimate/hw_time"], planned, colour)
     ax_path.set_xlabel("x [m]")
     ax_path.set_ylabel("y [m]")
     ax_path.set_aspect("equal", adjustable="datalim")

@@ -47,9 +47,9 @@ def session_dir(out_dir: Path, key: str) -> Path:
     return Path(out_dir) / "sessions" / key
 
 
-def has_log(out_dir: Path, key: str) -> bool:
-    """Whether job `key` left an emulator log (what figures and clips are drawn from)."""
-    return (session_dir(out_dir, key) / "emulator.npz").exists()
+def has_log(out_dir: Path, key: str, name: str = "emulator.npz") -> bool:
+    """Whether job `key` left a log `name` (the emulator's: what clips are drawn from)."""
+    return (session_dir(out_dir, key) / name).exists()
 
 
 def run_push_job(job: Job, out_dir: Path) -> dict:

@@ -3,7 +3,7 @@
 All from the ground truth except the planned step (the runtime's log). Units SI: distances in m,
 times in s, angles in degrees (`_deg`); world frame x forward, y left, z up.
 
-    survived, fall_time        the emulator's verdict (stepmpc.summary)
+    survived, fall_time, fall_reason   the emulator's verdict (stepmpc.summary, the log's meta)
     max_pitch_deg              largest |torso pitch| over the session
     largest_step_m             largest horizontal distance from the stance sole (midpoint of heel
                                and toe) to the new sole at a touchdown after the push started
@@ -67,7 +67,8 @@ def session_metrics(session_dir: Path, config) -> dict:
 
     session_dir = Path(session_dir)
     summary = json.loads((session_dir / "summary.json").read_text())
-    truth = read_log(session_dir / "emulator.npz")["truth"]
+    log = read_log(session_dir / "emulator.npz")
+    truth = log["truth"]
     time = truth["hw_time"]
     model = RobotModel(config.robot)
     steps = footsteps(truth, config)
@@ -84,6 +85,7 @@ def session_metrics(session_dir: Path, config) -> dict:
     metrics = {
         "survived": bool(summary["survived"]),
         "fall_time": summary.get("fall_time"),
+        "fall_reason": log.meta.get("outcome", {}).get("fall_reason"),
         "duration_s": summary["duration_s"],
         "push_interval_s": interval,
         "max_pitch_deg": float(np.max(np.abs(pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))))),

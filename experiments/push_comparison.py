@@ -93,7 +93,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
     (out_dir / "table.md").write_text(table)
     for agf_setting in agf_settings:
         sessions = {f"{c} (AGF {agf_setting})": session_dir(out_dir, rows[(c, agf_setting)]["job"])
-                    for c in controllers if has_log(out_dir, rows[(c, agf_setting)]["job"])}
+                    for c in controllers if has_log(out_dir, rows[(c, agf_setting)]["job"], "runtime.npz")}
         name = "fig2.png" if len(agf_settings) == 1 else f"fig2-agf{agf_setting}.png"
         from .figures import push_comparison_figure
 
