@@ -23,7 +23,7 @@ from .pushes import DIRECTIONS, PAPER_IMPULSE, base_scenario_path
 
 ESCALATION = 1.25
 MAX_ESCALATION = 3.0
-TABLE_HEADERS = ["controller", "AGF", "impulse [N s]", "survived", "fall time [s]", "max |pitch| [deg]",
+TABLE_HEADERS = ["controller", "AGF", "impulse [N s]", "survived", "fall time [s]", "fall", "max |pitch| [deg]",
                  "largest step [m]", "max planned step - CoM [m]", "steps to rest", "mean step time [s]",
                  "max K (eq. 15)", "falls at [N s]"]
 
@@ -86,6 +86,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
         falls_text = ("-" if not escalated else f"{falls:g}" if falls is not None
                       else f"> {escalation_impulses(PAPER_IMPULSE)[-1]:g}")
         table_rows.append([controller, agf_setting, PAPER_IMPULSE, row.get("survived"), row.get("fall_time"),
+                           row.get("fall_reason") or row.get("end") if not row.get("survived") else None,
                            row.get("max_pitch_deg"), row.get("largest_step_m"), row.get("max_planned_step_m"),
                            row.get("steps_to_rest"), row.get("step_time_mean_s"),
                            row.get("max_gait_frequency_scale"), falls_text if "error" not in row else f"error: {row['error']}"])

@@ -29,7 +29,7 @@ def test_push_comparison_writes_table_figure_clip_and_manifest(comparison):
     (case,) = figures["cases"]
     assert "error" not in case, case
     table = (out / "table.md").read_text()
-    assert table.count("\n") == 3 and "| lmpc | on | 28.00 |" in table
+    assert table.count("\n") == 3 and "| lmpc | on | 28.00 |" in table and "| fall |" in table
     assert (out / "fig2.png").stat().st_size > 10_000
     (clip,) = figures["clips"].values()
     with Image.open(out / clip["path"]) as gif:
