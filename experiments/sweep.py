@@ -100,7 +100,8 @@ def run_push_sweep(out_dir: Path, controllers: tuple[str, ...], impulses=DEFAULT
                  f"Push sweep: survival against impulse ({len(seeds)} seed(s) per point)")
     summary["table"], summary["figures"], summary["clips"] = "table.md", ["sweep.png"], {}
     if clips:
-        summary["clips"] = _clip_of_hardest_survived(out_dir, jobs, results, load_config(config_dir, overrides))
+        summary["clips"] = _clip_of_hardest_survived(out_dir, jobs, results, summary["largest_survived"],
+                                                     load_config(config_dir, overrides))
     settings = {"controllers": list(controllers), "impulses": list(impulses), "directions": list(directions),
                 "seeds": list(seeds), "agf": agf, "base": str(base_path), "sim_duration": sim_duration,
                 "overrides": overrides}
@@ -108,18 +109,20 @@ def run_push_sweep(out_dir: Path, controllers: tuple[str, ...], impulses=DEFAULT
     return summary
 
 
-def _clip_of_hardest_survived(out_dir: Path, jobs, results: dict, config) -> dict:
-    """A clip of the strongest forward push the first controller survived (else its weakest)."""
+def _clip_of_hardest_survived(out_dir: Path, jobs, results: dict, largest: dict, config) -> dict:
+    """A clip of the first controller's seed-0 session at its largest impulse survived in the
+    first direction (by the sweep's rule), or at the smallest impulse if it fell there."""
     from .clip import render_clip
 
-    first = jobs[0].params["controller"]
-    forward = [j for j in jobs if j.params["controller"] == first and j.params["direction"] == jobs[0].params["direction"]
-               and j.key in results and has_log(out_dir, j.key)]
-    if not forward:
+    first = jobs[0].params
+    candidates = [j for j in jobs if all(j.params[k] == first[k] for k in ("controller", "agf", "direction"))
+                  and j.key in results and has_log(out_dir, j.key)]
+    if not candidates:
         return {}
-    survived = [j for j in forward if results[j.key].get("survived")]
-    job = max(survived, key=lambda j: j.params["impulse"]) if survived else min(forward, key=lambda j: j.params["impulse"])
+    impulse = largest.get(label_of(first["controller"], first["agf"]), {}).get(first["direction"])
+    at = [j for j in candidates if j.params["impulse"] == impulse] if impulse is not None else []
+    job = min(at or candidates, key=lambda j: (j.params["impulse"], j.params["seed"]))
     clip = render_clip(session_dir(out_dir, job.key), config, out_dir / "clips" / f"{job.key}.gif",
-                       title=f"{first} {job.params['impulse']:g} N s {job.params['direction']}")
+                       title=f"{first['controller']} {job.params['impulse']:g} N s {job.params['direction']}")
     clip["path"] = str(Path(clip["path"]).relative_to(out_dir))
     return {job.key: clip}
