@@ -80,3 +80,22 @@ def test_manifest_records_machine_and_code_version(tmp_path):
     manifest = json.loads(write_manifest(tmp_path, "x", {"a": 1}, {}, command="stepmpc x").read_text())
     assert manifest["machine"]["cores"] >= 1 and manifest["code_version"]
     assert manifest["command"] == "stepmpc x"
+
+
+def test_comparison_figure_draws_a_self_disarmed_controller_from_its_estimate(tmp_path):
+    import numpy as np
+
+    from stepmpc.config import load_config
+    from stepmpc.experiments.figures import push_comparison_figure
+
+    session = tmp_path / "cp-unbounded"
+    session.mkdir()
+    time = np.linspace(0.0, 1.5, 100)
+    pitch = np.radians(20.0) * time  # a torso pitching forward (nose down) ever faster
+    rotation = np.array([[[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]] for a in pitch])
+    np.savez(session / "runtime.npz", **{"estimate/hw_time": time, "estimate/rotation": rotation,
+                                         "estimate/com_position": np.zeros((100, 3)),
+                                         "estimate/step_target": np.tile([0.3, 0.0, 0.0], (100, 1))})
+    path = push_comparison_figure({"cp-unbounded (AGF on)": session}, load_config(), (1.0, 0.0),
+                                  tmp_path / "fig.png", "test")
+    assert path.stat().st_size > 10_000
