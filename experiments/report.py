@@ -44,7 +44,8 @@ def _comparison_outcomes(manifests) -> dict[str, str]:
                          else f"; survives {case['escalated_to']:g} N s" if case.get("escalated_to") else "")
                 text = "survived" + extra
             else:
-                text = f"fell at {fmt(case['fall_time'])} s"
+                gave_up = "disarmed" in (case.get("end") or "")
+                text = f"fell at {fmt(case['fall_time'])} s" + (" (controller disarmed itself)" if gave_up else "")
             out[_label(case["controller"], case["agf"])] = text
     return out
 
