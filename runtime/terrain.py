@@ -1,0 +1,88 @@
+"""Terrain from proprioception: the tangent plane under each new stance foot.
+
+The robot is not given the terrain (Ding et al. 2022, sec. IV-C). At each touchdown, once the foot
+has settled, the sole frame's pose in the world, from the IMU orientation and the leg encoders
+(ankle included) through the estimator's kinematics, gives the terrain's slope at the contact.
+As in the paper, the terrain is assumed to vary only in the sagittal plane of the foot: the plane
+contains the foot's x axis (the line contact) and the horizontal direction perpendicular to it, so
+the foot's free roll about its line does not tilt the estimate. The plane is the LMPC's P of eq.
+(9), {c : normal . c = offset}, for the next steps.
+
+Units SI; world frame x forward, y left, z up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stepmpc.model import SIDES
+
+
+@dataclass(frozen=True)
+class TerrainPlane:
+    """The plane {c : normal . c = offset}: `normal` a unit vector (world) with normal_z > 0,
+    `offset` in m. Ding et al. 2022, eq. (9): A_P = normal^T, b_P = offset."""
+
+    normal: tuple[float, float, float]
+    offset: float
+
+    def height(self, x: float, y: float) -> float:
+        """Height of the plane above (x, y), m."""
+        nx, ny, nz = self.normal
+        return (self.offset - nx * x - ny * y) / nz
+
+    def slope_along(self, heading: float) -> float:
+        """The plane's slope along the horizontal direction `heading` (rad from world x), rad,
+        positive uphill."""
+        nx, ny, nz = self.normal
+        return float(-np.arctan2(nx * np.cos(heading) + ny * np.sin(heading), nz))
+
+
+FLAT = TerrainPlane((0.0, 0.0, 1.0), 0.0)
+
+
+def tangent_plane(sole_position: np.ndarray, sole_rotation: np.ndarray) -> TerrainPlane:
+    """The sagittal tangent plane at a foot in contact, from its sole frame {F}: position (m,
+    world) and rotation sole -> world. The plane contains the sole point and the foot's x axis
+    and is level across it (see module docstring)."""
+    along = np.asarray(sole_rotation, float)[:, 0]
+    across = np.cross([0.0, 0.0, 1.0], along)
+    norm = np.linalg.norm(across)
+    if norm < 1e-6:
+        raise ValueError("the foot's x axis is vertical: no tangent plane")
+    normal = np.cross(along, across / norm)
+    normal /= np.linalg.norm(normal)
+    return TerrainPlane(tuple(float(v) for v in normal), float(normal @ np.asarray(sole_position, float)))
+
+
+class TerrainEstimator:
+    """Holds the plane under the latest stance foot. `update` once per tick with the feet in
+    contact and the estimated sole poses; a foot that has been in contact for `settle_s` seconds
+    after a touchdown sets the plane once per stance."""
+
+    def __init__(self, settle_s: float = 0.03):
+        if not settle_s >= 0.0:
+            raise ValueError(f"settle_s must be >= 0 s (got {settle_s})")
+        self.settle_s = settle_s
+        self.plane = FLAT
+        self.contact_since: dict[str, float | None] = {side: None for side in SIDES}
+        self.measured: dict[str, bool] = {side: True for side in SIDES}  # standing feet start on FLAT
+        self.history: list[tuple[float, str, TerrainPlane]] = []  # (time s, side, plane) per estimate
+
+    def update(self, time: float, contact: dict[str, bool], sole: dict[str, np.ndarray],
+               sole_rotation: dict[str, np.ndarray]) -> TerrainPlane:
+        """Advance to `time` (s); returns the current plane."""
+        for side in SIDES:
+            if not contact[side]:
+                self.contact_since[side] = None
+                self.measured[side] = False
+                continue
+            if self.contact_since[side] is None:
+                self.contact_since[side] = time
+            if not self.measured[side] and time - self.contact_since[side] >= self.settle_s:
+                self.plane = tangent_plane(sole[side], sole_rotation[side])
+                self.measured[side] = True
+                self.history.append((time, side, self.plane))
+        return self.plane
