@@ -35,6 +35,7 @@ class RuntimeStats:
     answered: int = 0
     rejected_packets: int = 0  # packets that could not be decoded, or the controller refused
     rearms: int = 0
+    skipped_packets: int = 0  # packets passed over because a newer one had arrived (fell behind)
     disarmed_unhealthy: bool = False
     tick_us: list[float] = field(default_factory=list)  # whole controller step
 
@@ -97,6 +98,7 @@ class RuntimeNode:
             self.stats.answered += 1
             self._record(packet)
         self.stats.rejected_packets += self.controller.counters.rejected_packets
+        self.stats.skipped_packets = self.client.skipped_packets
         return self.stats
 
     def _record(self, packet) -> None:
@@ -132,6 +134,7 @@ class RuntimeNode:
         counters = self.controller.counters
         meta = {"strategy": self.controller.strategy, "answered": self.stats.answered,
                 "rejected_packets": self.stats.rejected_packets, "rearms": self.stats.rearms,
+                "skipped_packets": self.stats.skipped_packets,
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "qp_failures": counters.qp_failures,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())

@@ -142,6 +142,7 @@ class HardwareClient:
         self.latest: dict[str, object] = {}
         self._lock = threading.Lock()
         self.last_seq = -1
+        self.skipped_packets = 0  # packets passed over for a newer one (see next_packet)
         self.command = Publisher(self.session, self.keys.command, self.robot_id)
         self.arm_pub = Publisher(self.session, self.keys.arm, self.robot_id)
         self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self.packets.put(d))]
@@ -164,7 +165,10 @@ class HardwareClient:
             return self.latest.get(name)
 
     def next_packet(self, timeout: float = 5.0):
-        """The next sensor packet newer than the last one returned; TimeoutError if none comes."""
+        """The newest sensor packet newer than the last one returned; TimeoutError if none comes.
+
+        Packets that queued up behind it (the caller fell behind the hardware) are skipped and
+        counted in `skipped_packets`: a controller acts on the newest state, never on a backlog."""
         import queue
         import time
 
@@ -174,6 +178,13 @@ class HardwareClient:
                 data = self.packets.get(timeout=max(0.0, deadline - time.perf_counter()))
             except queue.Empty:
                 raise TimeoutError(f"no sensor packet on {self.keys.sensor} within {timeout} s") from None
+            while True:
+                try:
+                    newer = self.packets.get_nowait()
+                except queue.Empty:
+                    break
+                self.skipped_packets += 1
+                data = newer
             packet = self._decode(self._SensorPacket, data, self.robot_id)
             if packet.seq > self.last_seq:
                 self.last_seq = packet.seq

@@ -155,6 +155,7 @@ def _runtime_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], 
         "runtime_tick_us": _stats(runtime_log.get("timing/tick_us", [])),
         "qp_failures": int(rmeta.get("qp_failures", 0)),
         "lmpc_failures": int(rmeta.get("lmpc_failures", 0)),
+        "skipped_packets": int(rmeta.get("skipped_packets", 0)),
     }
     if "estimate/seq" not in runtime_log:
         return out
