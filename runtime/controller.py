@@ -81,7 +81,6 @@ class Controller:
                         if strategy == "lmpc" else None)
         self._planned_stance: str | None = None  # the stance foot of the current plan
         self._last_plan_time = -np.inf
-        self._last_wrench = {side: np.zeros(6) for side in SIDES}
         self.k = 1.0
         self._data = self.model.model.createData()
         self._last_seq: int | None = None
@@ -131,7 +130,6 @@ class Controller:
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
         if result.ok:
             self._last_tau = result.tau
-            self._last_wrench = result.wrench
             qd_des = state.v[6:] + result.qdd[6:] * dt
         else:
             self.counters.qp_failures += 1
@@ -299,6 +297,16 @@ class Controller:
                             torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
                             wrench={phase.stance: wrench}, swing={phase.swing: target})
 
+    def _linearisation_wrench(self, now: float) -> np.ndarray:
+        """u_t of eqs. (5)-(7) (N, N m; world, about the stance sole): the last plan's wrench now,
+        or the weight on the sole before the first plan. Not the TSC's last wrench: at a touchdown
+        that is the swing foot's zero, and linearising the SRB's (c - p_c) x F about F = 0 drops
+        the pendulum's coupling of CoM and torso rotation from the whole plan."""
+        sample = self.planner.sample(now)
+        if sample is not None:
+            return sample.wrench
+        return np.array([0.0, 0.0, self.model.total_mass * GRAVITY, 0.0, 0.0, 0.0])
+
     def _lmpc(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> PlanSample | None:
         """Re-plan every lmpc_period and at every touchdown; the plan's sample now (None: no plan
         for this stance yet, the capture-point step stands in)."""
@@ -308,12 +316,12 @@ class Controller:
             planner = self.planner
             ts = planner.cfg.nominal_ts / self.k
             rot = heading_matrix(self.yaw_ref)
-            velocity_heading = np.array([command.forward, command.lateral])
+            velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as the stepping
             first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
             sole_yaw = _yaw(state.sole_rotation[phase.stance])
             params = planner.parameters(
                 state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
-                self._last_wrench[phase.stance], self.gait.eta(planner.horizon, ts), ts, rot @ velocity_heading,
+                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts, rot @ velocity_heading,
                 self.com_height, self.yaw_ref, command.yaw_rate,
                 nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
                               self.step_width),

@@ -2,9 +2,10 @@
 the last usable plan, and samples it for the TSC between re-plans (Ding et al. 2022, sec. II).
 
 Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the
-LMPC identifies it with Theta_dot), stance sole point c]; u_t the stance wrench the TSC last
-applied; x_ref from the velocity command (CoM advancing at the commanded velocity at the nominal
-height, torso level at the commanded heading); eta from the gait schedule with Ts = nominal_ts / K
+LMPC identifies it with Theta_dot), stance sole point c]; u_t the previous plan's wrench now (the
+weight before the first plan); x_ref from the stride command, the velocity command plus the
+stepping's velocity trim (CoM advancing at that velocity at the nominal height, torso level at the
+commanded heading); eta from the gait schedule with Ts = nominal_ts / K
 (eq. (15)); terrain plane z = 0; the nominal steps of the footstep regulariser from the
 capture-point heuristic of `stepping` (the first step; the second one stride further).
 

@@ -12,9 +12,9 @@ from stepmpc.config import REPO_ROOT, ConfigError, load_config
     ("friction = 0.6", "friction = 0.0", ("friction", "> 0")),
     ("n_leg_extension = 4", "n_leg_extension = 10", ("n_leg_extension", "below horizon")),
     ("big_m = 10.0", "big_m = 0.3", ("big_m", "must exceed r_max")),
-    ("delta_c_max = [0.4, 0.3, 0.2]", "delta_c_max = [0.4, 0.3]", ("delta_c_max", "3 elements")),
+    ("delta_c_max = [0.4, 0.4, 0.2]", "delta_c_max = [0.4, 0.3]", ("delta_c_max", "3 elements")),
     ("alpha = 1.6", "alpha = 2.5", ("osqp.alpha", "< 2.0")),
-    ("footstep = [1e3, 1e3, 1e3]", "footstep = [1e3, -1.0, 1e3]", ("footstep", "> 0")),
+    ("footstep = [1e4, 1e5, 1e4]", "footstep = [1e4, -1.0, 1e4]", ("footstep", "> 0")),
     ("max_iter = 1000", "max_iter = 10.5", ("max_iter", "integer")),
 ])
 def test_bad_lmpc_value(tmp_path, old, new, fragments):

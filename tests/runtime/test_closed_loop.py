@@ -70,3 +70,46 @@ def test_recovers_from_the_papers_push_by_stepping(config):
     assert result.base[:, 0].max() > 0.3  # and was pushed well beyond its feet
     assert result.controller.gait.mode == "stand"  # then comes to rest on both feet
     assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02
+
+
+# The paper's controller: the LMPC plans the CoM, the stance wrench and the step (Ding et al. 2022,
+# sec. II; standing is double support, without the LMPC).
+def test_lmpc_stands_with_the_torso_at_its_nominal_height(config, robot_model):
+    result = run(config, "stand", 3.0, strategy="lmpc")
+    assert result.fall is None
+    assert np.abs(result.base[:, 2] - robot_model.nominal_configuration[2]).max() < 0.02
+    assert result.controller.counters.touchdowns == 0
+
+
+def test_lmpc_walks_forward_at_the_commanded_half_metre_per_second(config):
+    result = run(config, "walk", 7.0, strategy="lmpc")  # 0.5 m/s from t = 1 s
+    assert result.fall is None, result.fall
+    velocity = result.mean_velocity(4.0, 7.0)
+    assert abs(velocity[0] - 0.5) < 0.05, velocity
+    assert abs(velocity[1]) < 0.05, velocity
+    counters = result.controller.counters
+    assert counters.lmpc_failures < 0.02 * len(counters.lmpc_solve_us)
+
+
+def test_lmpc_walks_sideways(config):
+    result = run(config, "stand", 6.0, strategy="lmpc", command=after(0.5, lateral=0.2))
+    assert result.fall is None, result.fall
+    velocity = result.mean_velocity(3.0, 6.0)
+    assert abs(velocity[1] - 0.2) < 0.02, velocity
+    assert abs(velocity[0]) < 0.05, velocity
+
+
+def test_lmpc_turns_on_the_spot(config):
+    result = run(config, "stand", 6.0, strategy="lmpc", command=after(0.5, yaw_rate=0.4))
+    assert result.fall is None, result.fall
+    assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < 0.04
+    assert np.linalg.norm(result.mean_velocity(3.0, 6.0)) < 0.1
+
+
+def test_lmpc_recovers_from_the_papers_push_by_stepping(config):
+    result = run(config, "push", 3.5, strategy="lmpc")  # 28 N s forward at t = 1 s, zero command
+    assert result.fall is None, result.fall
+    assert result.controller.counters.touchdowns >= 2
+    assert result.base[:, 0].max() > 0.3
+    assert result.controller.gait.mode == "stand"
+    assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02

@@ -51,3 +51,46 @@ def test_plan_starts_at_the_state_and_is_sampled_between_stages(planner, robot_m
     assert abs(solution.step1[2]) < 1e-6  # on the terrain plane z = 0
     late = planner.sample(1.0 + 100 * ts)  # past the horizon: the plan's end holds
     np.testing.assert_allclose(late.com, solution.x[-1, 0:3], atol=1e-9)
+
+
+def single_stance(planner, robot_model, velocity: float):
+    """Right foot at y = -0.125 m, CoM over it at rest height with forward velocity `velocity`
+    (m/s), zero velocity command, the left foot's touchdown at stage 7 with its nominal step in
+    place (beside the stance foot): the plan from this state."""
+    mass = robot_model.total_mass
+    stance, height = np.array([0.0, -0.125, 0.0]), 0.584
+    eta = np.zeros(planner.horizon)
+    eta[7] = 1
+    params = planner.parameters(
+        np.array([0.0, -0.125, height]), np.array([velocity, 0.0, 0.0]), np.eye(3), np.zeros(3), stance,
+        np.array([0, 0, mass * GRAVITY, 0, 0, 0]), eta, planner.cfg.nominal_ts, np.zeros(2), height, 0.0, 0.0,
+        np.array([[0.0, 0.125, 0.0], [0.0, -0.125, 0.0]]), [0.0, 0.0, 0.0])
+    solution = planner.solve(params, now=0.0)
+    assert solution.status.usable, solution.status
+    return solution
+
+
+def test_plan_at_rest_holds_the_com_on_the_weight_and_steps_in_place(planner, robot_model):
+    solution = single_stance(planner, robot_model, 0.0)
+    weight = robot_model.total_mass * GRAVITY
+    # The CoM stays where it is until the step; then the SRB's line foot cannot hold the roll
+    # moment of the weight on a foot 0.23 m to the side, and the CoM starts to move over it.
+    assert np.abs(solution.x[:9, 0:2] - solution.x[0, 0:2]).max() < 1e-3
+    assert np.abs(solution.x[:, 0:2] - solution.x[0, 0:2]).max() < 0.03
+    assert np.abs(solution.x[:, 2] - solution.x[0, 2]).max() < 1e-3
+    assert np.abs(solution.u[:, 2] - weight).max() < 0.01 * weight  # F_z carries the weight
+    assert np.abs(solution.u[:7, 0]).max() < 1.0  # no forward push on the stance foot (N)
+    assert abs(solution.step1[0]) < 0.01  # the step goes beside the stance foot, not ahead or behind
+    assert solution.step1[1] > 0.05
+
+
+@pytest.mark.parametrize("velocity", [0.3, 0.5])
+def test_a_forward_velocity_error_moves_the_step_ahead_of_the_com(planner, robot_model, velocity):
+    """Zero command but moving forward: the step lands ahead of the CoM at touchdown (Ding et al.
+    2022, sec. II-C: stepping, not the stance wrench, has to catch the CoM), further the faster."""
+    solution = single_stance(planner, robot_model, velocity)
+    com_at_touchdown = solution.x[8, 0]  # x_8: the state when the step of stage 7 has landed
+    assert solution.step1[0] > com_at_touchdown > 0.0
+    assert solution.step1[0] > 0.3 * velocity  # against the nominal step in place
+    slower = single_stance(planner, robot_model, velocity - 0.2)
+    assert solution.step1[0] > slower.step1[0] + 0.02
