@@ -315,13 +315,12 @@ class Controller:
         if due or self._planned_stance != phase.stance:
             planner = self.planner
             ts = planner.cfg.nominal_ts / self.k
-            rot = heading_matrix(self.yaw_ref)
-            velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as the stepping
+            velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as _plan_step
             first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
             sole_yaw = _yaw(state.sole_rotation[phase.stance])
             params = planner.parameters(
                 state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
-                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts, rot @ velocity_heading,
+                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
                 self.com_height, self.yaw_ref, command.yaw_rate,
                 nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
                               self.step_width),

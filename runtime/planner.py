@@ -3,11 +3,14 @@ the last usable plan, and samples it for the TSC between re-plans (Ding et al. 2
 
 Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the
 LMPC identifies it with Theta_dot), stance sole point c]; u_t the previous plan's wrench now (the
-weight before the first plan); x_ref from the stride command, the velocity command plus the
-stepping's velocity trim (CoM advancing at that velocity at the nominal height, torso level at the
-commanded heading); eta from the gait schedule with Ts = nominal_ts / K
-(eq. (15)); terrain plane z = 0; the nominal steps of the footstep regulariser from the
-capture-point heuristic of `stepping` (the first step; the second one stride further).
+weight before the first plan); eta from the gait schedule with Ts = nominal_ts / K (eq. (15));
+terrain plane z = 0; the nominal steps of the footstep regulariser from the capture-point
+heuristic of `stepping` (the first step; the second one stride further), which carries the
+velocity command. x_ref: the horizontal CoM of the 3D linear inverted pendulum rolled out from
+the estimate about the stance sole and then about the nominal steps from their scheduled stages
+on, at the nominal height; torso level at the commanded heading. (A reference advancing straight
+at the commanded velocity asks the CoM to stop its sway between the feet: the LMPC then narrowed
+the steps toward the CoM, and lost the lateral balance after the push.)
 
 Fault handling: a solve that is not usable (iteration cap, infeasible, ...) keeps the previous
 plan, read further along in time (the plan "shifted"), and is counted by the caller.
@@ -16,6 +19,7 @@ Units SI; world frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +45,26 @@ class PlanSample:
     wrench: np.ndarray
 
 
+def lipm_reference(com, com_velocity, stance, eta, ts: float, steps, height: float):
+    """Horizontal CoM positions (N, 2, m) and velocities (N, 2, m/s) at stages k = 1..N: the
+    3D linear inverted pendulum of height `height` (m) rolled out from (com, com_velocity) about
+    the stance sole, then about the nominal steps (2, 3) from their scheduled stages on (eta, as
+    in eq. (8): the wrench of a step's stage acts at the new foot). World frame."""
+    omega = math.sqrt(GRAVITY / height)
+    ch, sh = math.cosh(omega * ts), math.sinh(omega * ts)
+    p, v = np.array(com[:2], float), np.array(com_velocity[:2], float)
+    feet = [np.asarray(stance, float)[:2], *(np.asarray(s, float)[:2] for s in steps)]
+    foot, positions, velocities = 0, [], []
+    for k in range(len(eta)):
+        if eta[k] and foot < 2:
+            foot += 1
+        r = p - feet[foot]
+        p, v = feet[foot] + r * ch + v * sh / omega, r * omega * sh + v * ch
+        positions.append(p)
+        velocities.append(v)
+    return np.array(positions), np.array(velocities)
+
+
 class LmpcPlanner:
     def __init__(self, cfg: LmpcConfig, mass: float, heel_length: float, toe_length: float):
         self.cfg = cfg
@@ -60,18 +84,16 @@ class LmpcPlanner:
         self.solver.reset()
 
     def parameters(self, com, com_velocity, rotation, angular_velocity, stance, wrench, eta, ts: float,
-                   velocity_world, height: float, yaw_ref: float, yaw_rate: float, nominal_steps,
-                   foot_yaw) -> LmpcParameters:
-        """The problem of the module docstring (arguments SI, world frame; `velocity_world` the
-        commanded horizontal velocity, `height` the CoM height above the stance sole)."""
+                   height: float, yaw_ref: float, yaw_rate: float, nominal_steps, foot_yaw) -> LmpcParameters:
+        """The problem of the module docstring (arguments SI, world frame; `height` the nominal CoM
+        height above the stance sole, `nominal_steps` (2, 3) the footstep regulariser's targets)."""
         x_t = np.concatenate([com, pin.rpy.matrixToRpy(rotation), com_velocity, angular_velocity, stance])
         x_t[5] = yaw_ref + np.angle(np.exp(1j * (x_t[5] - yaw_ref)))  # yaw unwrapped next to the reference
         steps = np.arange(1, self.horizon + 1) * ts
         x_ref = np.zeros((self.horizon, 15))
-        x_ref[:, 0:2] = com[:2] + np.outer(steps, velocity_world)
+        x_ref[:, 0:2], x_ref[:, 6:8] = lipm_reference(com, com_velocity, stance, eta, ts, nominal_steps, height)
         x_ref[:, 2] = stance[2] + height
         x_ref[:, 5] = yaw_ref + yaw_rate * steps
-        x_ref[:, 6:8] = velocity_world
         x_ref[:, 11] = yaw_rate
         x_ref[:, 12:15] = stance
         return LmpcParameters(x_t=x_t, u_t=np.asarray(wrench, float), x_ref=x_ref, eta=np.asarray(eta, float),

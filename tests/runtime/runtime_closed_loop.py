@@ -48,9 +48,10 @@ def _yaw(quat_xyzw) -> float:
 
 
 def run(config, scenario: str, seconds: float, strategy: str = "cp-bounded",
-        command: Callable[[float], VelocityCommand] | None = None) -> Run:
-    """Run `seconds` of `scenario` in lockstep; `command(t)` overrides the scenario's velocity."""
-    emulator = Emulator(config, scenario)
+        command: Callable[[float], VelocityCommand] | None = None, seed: int = 0) -> Run:
+    """Run `seconds` of `scenario` in lockstep; `command(t)` overrides the scenario's velocity;
+    `seed` seeds the emulator's noise sources."""
+    emulator = Emulator(config, scenario, seed=seed)
     try:
         packet = emulator.reset()
         emulator.arm()

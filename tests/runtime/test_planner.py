@@ -5,6 +5,7 @@ import pytest
 
 from stepmpc.model import GRAVITY
 from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
+from stepmpc.runtime.stepping import capture_point_step
 
 
 @pytest.fixture(scope="module")
@@ -22,15 +23,23 @@ def problem(planner, robot_model, velocity=(0.3, 0.0)):
     first = np.array([0.1, 0.12, 0.0])
     return planner.parameters(
         com, np.array([*velocity, 0.0]), np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]),
-        eta, planner.cfg.nominal_ts, np.array(velocity), 0.58, 0.0, 0.0,
+        eta, planner.cfg.nominal_ts, 0.58, 0.0, 0.0,
         nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25), [0.0, 0.0, 0.0])
 
 
-def test_reference_advances_at_the_commanded_velocity(planner, robot_model):
+def test_reference_is_the_pendulum_about_the_stance_then_about_the_nominal_step(planner, robot_model):
     params = problem(planner, robot_model)
-    ts = planner.cfg.nominal_ts
-    np.testing.assert_allclose(np.diff(params.x_ref[:, 0]), 0.3 * ts)
-    np.testing.assert_allclose(params.x_ref[:, 6], 0.3)
+    omega2 = GRAVITY / 0.58
+    # Orbital energy v^2 - omega^2 r^2 (per axis, r from the foot) is constant along a 3D LIPM.
+    def energy(rows, foot):
+        r = params.x_ref[rows, 0:2] - foot[:2]
+        return params.x_ref[rows, 6:8] ** 2 - omega2 * r ** 2
+
+    start = np.array([0.3, 0.0]) ** 2 - omega2 * (np.array([0.02, -0.06]) - [0.0, -0.12]) ** 2
+    np.testing.assert_allclose(energy(slice(0, 5), params.x_t[12:15]), np.tile(start, (5, 1)), atol=1e-9)
+    after = energy(slice(5, None), params.nominal_steps[0])  # the step of stage 5 acts from x_6 on
+    np.testing.assert_allclose(after, np.tile(after[0], (len(after), 1)), atol=1e-9)
+    assert not np.allclose(after[0], start)
     np.testing.assert_allclose(params.x_ref[:, 2], 0.58)
     np.testing.assert_allclose(params.x_t[12:15], [0.0, -0.12, 0.0])  # c: the stance sole
     # The second nominal step: one stride further, back across by the step width.
@@ -55,42 +64,42 @@ def test_plan_starts_at_the_state_and_is_sampled_between_stages(planner, robot_m
 
 def single_stance(planner, robot_model, velocity: float):
     """Right foot at y = -0.125 m, CoM over it at rest height with forward velocity `velocity`
-    (m/s), zero velocity command, the left foot's touchdown at stage 7 with its nominal step in
-    place (beside the stance foot): the plan from this state."""
+    (m/s), zero velocity command, the left foot's touchdown at stage 7 with the nominal steps the
+    controller gives (the capture-point step, `stepping`): the plan from this state."""
     mass = robot_model.total_mass
-    stance, height = np.array([0.0, -0.125, 0.0]), 0.584
+    stance, height, ts = np.array([0.0, -0.125, 0.0]), 0.584, planner.cfg.nominal_ts
+    com, com_velocity = np.array([0.0, -0.125, height]), np.array([velocity, 0.0, 0.0])
     eta = np.zeros(planner.horizon)
     eta[7] = 1
+    first = capture_point_step(com, com_velocity, stance, "left", 7 * ts, 0.3, np.zeros(2), 0.0, 0.25, None)
     params = planner.parameters(
-        np.array([0.0, -0.125, height]), np.array([velocity, 0.0, 0.0]), np.eye(3), np.zeros(3), stance,
-        np.array([0, 0, mass * GRAVITY, 0, 0, 0]), eta, planner.cfg.nominal_ts, np.zeros(2), height, 0.0, 0.0,
-        np.array([[0.0, 0.125, 0.0], [0.0, -0.125, 0.0]]), [0.0, 0.0, 0.0])
+        com, com_velocity, np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]), eta, ts,
+        height, 0.0, 0.0, nominal_steps(np.array([*first, 0.0]), "left", 0.0, np.zeros(2), 0.3, 0.25), [0.0, 0.0, 0.0])
     solution = planner.solve(params, now=0.0)
     assert solution.status.usable, solution.status
-    return solution
+    return solution, params
 
 
-def test_plan_at_rest_holds_the_com_on_the_weight_and_steps_in_place(planner, robot_model):
-    solution = single_stance(planner, robot_model, 0.0)
+def test_plan_at_rest_holds_the_com_on_the_weight_and_keeps_the_nominal_step(planner, robot_model):
+    solution, params = single_stance(planner, robot_model, 0.0)
     weight = robot_model.total_mass * GRAVITY
-    # The CoM stays where it is until the step; then the SRB's line foot cannot hold the roll
-    # moment of the weight on a foot 0.23 m to the side, and the CoM starts to move over it.
+    # The CoM stays where it is until the step, then drifts toward the new foot (0.06 m inward).
     assert np.abs(solution.x[:9, 0:2] - solution.x[0, 0:2]).max() < 1e-3
-    assert np.abs(solution.x[:, 0:2] - solution.x[0, 0:2]).max() < 0.03
+    assert np.abs(solution.x[:, 0:2] - solution.x[0, 0:2]).max() < 0.01
     assert np.abs(solution.x[:, 2] - solution.x[0, 2]).max() < 1e-3
     assert np.abs(solution.u[:, 2] - weight).max() < 0.01 * weight  # F_z carries the weight
     assert np.abs(solution.u[:7, 0]).max() < 1.0  # no forward push on the stance foot (N)
-    assert abs(solution.step1[0]) < 0.01  # the step goes beside the stance foot, not ahead or behind
-    assert solution.step1[1] > 0.05
+    # No adaptation needed: the step stays at the capture-point step (in place: under the CoM).
+    np.testing.assert_allclose(solution.step1[:2], params.nominal_steps[0, :2], atol=0.01)
+    assert abs(solution.step1[0]) < 0.01
 
 
 @pytest.mark.parametrize("velocity", [0.3, 0.5])
 def test_a_forward_velocity_error_moves_the_step_ahead_of_the_com(planner, robot_model, velocity):
     """Zero command but moving forward: the step lands ahead of the CoM at touchdown (Ding et al.
     2022, sec. II-C: stepping, not the stance wrench, has to catch the CoM), further the faster."""
-    solution = single_stance(planner, robot_model, velocity)
+    solution, _ = single_stance(planner, robot_model, velocity)
     com_at_touchdown = solution.x[8, 0]  # x_8: the state when the step of stage 7 has landed
-    assert solution.step1[0] > com_at_touchdown > 0.0
-    assert solution.step1[0] > 0.3 * velocity  # against the nominal step in place
-    slower = single_stance(planner, robot_model, velocity - 0.2)
-    assert solution.step1[0] > slower.step1[0] + 0.02
+    assert solution.step1[0] > com_at_touchdown + 0.05 > 0.05
+    slower, _ = single_stance(planner, robot_model, velocity - 0.2)
+    assert solution.step1[0] > slower.step1[0] + 0.05
