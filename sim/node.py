@@ -162,7 +162,8 @@ class EmulatorNode:
         return fresh
 
     def run(self, duration: float | None = None) -> dict:
-        """Run the scenario (or `duration` s) and return the outcome (also in the log's meta)."""
+        """Run the scenario (or `duration` s) and return the outcome (also in the log's meta).
+        Ctrl-C (SIGINT) ends the run early with the outcome `interrupted`: the log is kept."""
         em = self.emulator
         duration = em.scenario.duration if duration is None else duration
         n_ticks = int(round(duration * em.hw.tick_rate))
@@ -170,10 +171,21 @@ class EmulatorNode:
         self._publish_tick(packet)
         if not self._wait_for_arm(packet):
             return self._finish("no arm request")
-        trips = 0
         fresh = self._receive(self._pending)
-        period = em.hw.tick_period
         start = time.perf_counter()
+        try:
+            end = self._run_ticks(n_ticks, packet, fresh, start)
+        except KeyboardInterrupt:
+            end = "interrupted"
+        # Wall time of the armed run: printed by `stepmpc sim`, never logged (logs are deterministic).
+        self.run_wall_time = time.perf_counter() - start
+        return self._finish(end)
+
+    def _run_ticks(self, n_ticks: int, packet, fresh: bool, start: float) -> str:
+        """The tick loop; returns how the run ended ("duration" or "fall")."""
+        em = self.emulator
+        period = em.hw.tick_period
+        trips = 0
         pushes = {p.start: p for p in em.scenario.pushes}
         end = "duration"
         while em.seq < n_ticks:
@@ -209,9 +221,7 @@ class EmulatorNode:
                 self.recorder.event(em.seq, em.time, f"fall: {em.fall.reason}")
                 end = "fall"
                 break
-        # Wall time of the armed run: printed by `stepmpc sim`, never logged (logs are deterministic).
-        self.run_wall_time = time.perf_counter() - start
-        return self._finish(end)
+        return end
 
     def _finish(self, end: str) -> dict:
         em = self.emulator

@@ -156,6 +156,7 @@ def _runtime_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], 
         "qp_failures": int(rmeta.get("qp_failures", 0)),
         "lmpc_failures": int(rmeta.get("lmpc_failures", 0)),
         "skipped_packets": int(rmeta.get("skipped_packets", 0)),
+        "runtime_disarmed_unhealthy": bool(rmeta.get("disarmed_unhealthy", False)),
     }
     if "estimate/seq" not in runtime_log:
         return out
