@@ -100,6 +100,19 @@ class RigidBody:
         return cls(model.total_mass, model.composite_inertia(q), float(model.com(q)[2]))
 
 
+def inverse_3x3(matrix: np.ndarray) -> list[list[float]]:
+    """The inverse of a 3x3 matrix by its adjugate, in Python floats. Not np.linalg.inv: LAPACK's
+    kernels are chosen by CPU, and their last bits would make the generated C differ between
+    machines from the same inputs."""
+    m = [[float(v) for v in row] for row in np.asarray(matrix)]
+    cof = [[m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3]
+            - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3] for j in range(3)] for i in range(3)]
+    det = sum(m[0][j] * cof[0][j] for j in range(3))
+    if det == 0.0:
+        raise ValueError("singular body inertia")
+    return [[cof[j][i] / det for j in range(3)] for i in range(3)]
+
+
 def rotation_rpy(theta) -> ca.SX:
     """World-from-body rotation of roll-pitch-yaw angles theta (rad): Rz(yaw) Ry(pitch) Rx(roll)."""
     cr, sr = ca.cos(theta[0]), ca.sin(theta[0])
@@ -118,7 +131,7 @@ def srb_dynamics(body: RigidBody) -> ca.Function:
     p_c, theta, v_c, theta_dot, c = x[0:3], x[3:6], x[6:9], x[9:12], x[12:15]
     force, moment = u[0:3], u[3:6]
     rot = rotation_rpy(theta)
-    inertia_world_inv = rot @ ca.DM(np.linalg.inv(body.inertia)) @ rot.T
+    inertia_world_inv = rot @ ca.DM(inverse_3x3(body.inertia)) @ rot.T
     xdot = ca.vertcat(
         v_c,
         theta_dot,

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 765781a043a498cb8d3d883fe08e990076d397c38baab80096be7a0a26c150ba. */
+ * Input hash c8b124879a857cdbcaa8649964ab57301ec593d49b198d715739a18ae4ae2a97. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
