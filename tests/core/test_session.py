@@ -4,11 +4,13 @@ acceptance criteria, checked from summary.json (issue: the runtime, criterion 5)
 
 import json
 
+import numpy as np
 import pytest
 
+from stepmpc.config import load_config
 from stepmpc.session import run_session
 
-CONTROLLER = "cp-bounded"  # the strategy whose sessions are checked here
+CONTROLLER = "lmpc"  # the paper's controller, the sessions' default; the baselines: tests/experiments
 
 
 @pytest.fixture(scope="module")
@@ -57,3 +59,11 @@ def test_recovers_from_the_papers_push(tmp_path):
     assert summary["survived"], summary
     assert summary["steps"] >= 1
     assert summary["final_speed_mps"] < 0.15
+    # Adaptive gait frequency, eq. (15): the push quickens the steps, inside K's range, and K
+    # returns to its nominal 1 once the robot has come to rest.
+    agf = load_config().gait.adaptive_frequency
+    with np.load(tmp_path / "runtime.npz") as log:
+        time, k = log["estimate/hw_time"], log["estimate/gait_frequency_scale"]
+    assert agf.k_min - 1e-9 <= k.min() and k.max() <= agf.k_max + 1e-9
+    assert k.max() > 1.3  # the push was felt
+    assert abs(k[time > time[-1] - 0.5] - 1.0).max() < 0.05
