@@ -82,10 +82,14 @@ def session_metrics(session_dir: Path, config) -> dict:
     tail = time >= time[-1] - REST_WINDOW_S
     at_rest = (summary["survived"] and bool(np.all(speed[tail] < config.gait.rest_speed))
                and not any(t >= time[-1] - REST_WINDOW_S for t in times_after))
+    fall_time, fall_reason = summary.get("fall_time"), log.meta.get("outcome", {}).get("fall_reason")
+    if fall_reason is None and summary.get("runtime_disarmed_unhealthy"):
+        # The drives went to damping and the session was stopped before the robot hit the floor.
+        fall_time, fall_reason = summary["duration_s"], "controller disarmed itself (unhealthy)"
     metrics = {
         "survived": bool(summary["survived"]),
-        "fall_time": summary.get("fall_time"),
-        "fall_reason": log.meta.get("outcome", {}).get("fall_reason"),
+        "fall_time": fall_time,
+        "fall_reason": fall_reason,
         "duration_s": summary["duration_s"],
         "push_interval_s": interval,
         "max_pitch_deg": float(np.max(np.abs(pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))))),
