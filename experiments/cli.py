@@ -1,5 +1,5 @@
-"""Commands `stepmpc experiment push-comparison`, `stepmpc experiment push-sweep` and
-`stepmpc report DIR...`."""
+"""Commands `stepmpc experiment push-comparison`, `stepmpc experiment push-sweep`,
+`stepmpc experiment wavefield` and `stepmpc report DIR...`."""
 
 from __future__ import annotations
 
@@ -60,17 +60,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     experiment = subparsers.add_parser("experiment", help="the paper's experiments, reproducible (sessions in a pool)")
     group = experiment.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
 
-    def common(parser, default_out: str, default_duration: float | None) -> None:
+    def common(parser, default_out: str, default_duration: float | None, push: bool = True) -> None:
         parser.add_argument("--out", metavar="DIR", default=default_out, help=f"output directory (default {default_out})")
         parser.add_argument("--controllers", type=_choices_list(STRATEGIES), default=STRATEGIES, metavar="LIST",
                             help=f"comma-separated, from {', '.join(STRATEGIES)} (default: all)")
         parser.add_argument("--agf", choices=tuple(AGF_CHOICES), default="on",
                             help="adaptive gait frequency, eq. (15): on, off (K pinned to 1) or both (default on)")
-        parser.add_argument("--base", default="push", metavar="SCENARIO",
-                            help="base scenario whose push is replaced (name or path; default push)")
+        if push:
+            parser.add_argument("--base", default="push", metavar="SCENARIO",
+                                help="base scenario whose push is replaced (name or path; default push)")
         parser.add_argument("--sim-duration", type=_positive_float, default=default_duration, metavar="S",
                             help="simulated seconds per session (default: " +
-                            (f"{default_duration:g})" if default_duration else "the base scenario's)"))
+                            (f"{default_duration:g})" if default_duration else "the scenario's)"))
         parser.add_argument("--processes", type=int, default=None, metavar="N",
                             help="sessions in parallel (default: one per core)")
         parser.add_argument("--no-clips", action="store_true", help="skip the GIF clips")
@@ -94,6 +95,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sweep.add_argument("--shard", type=_shard, default=None, metavar="I/N",
                        help="run only every N-th job from the I-th (spread a sweep over machines)")
     sweep.set_defaults(func=run_sweep_command)
+
+    wavefield = group.add_parser("wavefield", help="Fig. 1 and 3: walk over the wave field, slope from proprioception")
+    common(wavefield, "experiments-out/wavefield", None, push=False)
+    wavefield.add_argument("--scenario", default="wavefield", metavar="NAME",
+                           help="the terrain scenario (name or path; default wavefield)")
+    wavefield.add_argument("--seed", type=int, default=0, help="seed of the sessions (default 0)")
+    wavefield.set_defaults(func=run_wavefield_command)
 
     report = subparsers.add_parser("report", help="gather experiment directories into one Markdown report")
     report.add_argument("dirs", nargs="+", metavar="DIR", help="experiment output directories")
@@ -131,6 +139,17 @@ def run_sweep_command(args) -> int:
     else:
         print(json.dumps({"jobs_done": summary["jobs_done"], "jobs_total": summary["jobs_total"]}))
     return 0 if not summary["errors"] else 1
+
+
+def run_wavefield_command(args) -> int:
+    from .wavefield import run_wavefield
+
+    _check_processes(args)
+    figures = run_wavefield(args.out, args.controllers, args.agf, args.seed, args.scenario, args.sim_duration,
+                            clips=not args.no_clips, processes=args.processes, config_dir=args.config,
+                            progress=None if args.quiet else sys.stderr)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    return 0 if not any("error" in case for case in figures["cases"]) else 1
 
 
 def run_report_command(args) -> int:

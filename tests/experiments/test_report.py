@@ -68,6 +68,8 @@ def test_report_refuses_a_directory_without_a_manifest(tmp_path):
     (["experiment", "push-sweep", "--seeds", "1,x"], "integers"),
     (["experiment", "push-comparison", "--controllers", "lqr"], "unknown lqr"),
     (["experiment", "push-comparison", "--agf", "sometimes"], "invalid choice"),
+    (["experiment", "wavefield", "--sim-duration", "0"], "must be > 0"),
+    (["experiment", "wavefield", "--base", "push"], "unrecognized arguments"),
 ])
 def test_bad_experiment_arguments_are_refused(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_info:
