@@ -5,7 +5,14 @@ Each hardware tick it estimates the state from the sensor packet (`estimator`), 
 point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
 references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O, no threads,
 no clock in the logic: time is the packets' hardware time (the wall clock only times the QPs for
-`counters`). Units SI; world frame x forward, y left, z up; the terrain is the plane z = 0.
+`counters`). Units SI; world frame x forward, y left, z up.
+
+Terrain. The controller is not given the terrain: `terrain.TerrainEstimator` takes the tangent
+plane under each new stance foot once it has settled (Ding et al. 2022, sec. IV-C), and that plane
+is the terrain for what follows: the LMPC's plane of eq. (9) for the new steps, the height of the
+capture-point step, the swing foot's landing height and pitch, the swing foot's height above the
+ground for touchdown detection, and the CoM height reference (the nominal height above the plane
+under the CoM). The torso's reference stays level, as the paper's.
 
 Faults. A packet whose seq is not newer than the last one, or that carries non-finite values or
 wrong sizes, is not used: the previous command is returned and `counters.rejected_packets`
@@ -33,6 +40,7 @@ from .gait import STAND, WALK, GaitPhase, GaitScheduler
 from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
+from .terrain import TerrainEstimator, TerrainPlane
 from .tsc import TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
@@ -66,6 +74,7 @@ class Controller:
         self.gait_cfg = config.gait
         self.tsc_cfg = config.tsc
         self.estimator = StateEstimator(self.model, config.estimator)
+        self.terrain = TerrainEstimator(config.estimator.terrain_settle_time)
         self.gait = GaitScheduler(config.gait)
         self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
         self.tsc = TaskSpaceController(self.model, config.tsc)
@@ -119,6 +128,7 @@ class Controller:
         phase = self.gait.phase()
         state = self.estimator.update(sensor, phase.contact, dt)
         self.state = state
+        self.terrain.update(sensor.hw_time, phase.contact, state.sole, state.sole_rotation)
         if self.yaw_ref is None:
             self.yaw_ref = _yaw(state.rotation)
         self.yaw_ref += command.yaw_rate * dt
@@ -190,7 +200,7 @@ class Controller:
             want_stop = (not self._walk_requested(command)
                          and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
                          and self._capture_outside_feet(state) is None)
-            if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
+            if gait.advance(dt, k, self._height_above_terrain(state.sole[swing]), want_stop):
                 self.counters.touchdowns += 1
                 self._trim_velocity(state, command)
                 if gait.mode == WALK:
@@ -200,6 +210,18 @@ class Controller:
         if gait.mode == STAND and self.stand_com is None:
             self.stand_com = self._standing_com(state)
         return gait.phase()
+
+    def _height_above_terrain(self, point: np.ndarray) -> float:
+        """Height (m) of a world point above the estimated terrain plane, along the vertical."""
+        return float(point[2] - self.terrain.plane.height(point[0], point[1]))
+
+    def _on_terrain(self, xy: np.ndarray) -> np.ndarray:
+        """The point of the estimated terrain plane above world (x, y), m."""
+        return np.array([xy[0], xy[1], self.terrain.plane.height(xy[0], xy[1])])
+
+    def _com_height_reference(self, xy: np.ndarray) -> float:
+        """CoM height reference (m, world) over (x, y): the nominal height above the plane."""
+        return self.terrain.plane.height(xy[0], xy[1]) + self.com_height
 
     def _trim_velocity(self, state: EstimatedState, command: VelocityCommand) -> None:
         """At a touchdown: the mean CoM velocity over the stride just ended (two steps, so that the
@@ -239,7 +261,7 @@ class Controller:
         inward = -1.0 if stance == "left" else 1.0  # from the stance foot toward the middle, heading y
         offset = self._periodic_offset(k)
         target = state.sole[stance][:2] + rot @ np.array([self.support_centre, inward * offset])
-        self.stand_com = np.array([target[0], target[1], self.com_height])
+        self.stand_com = np.array([target[0], target[1], self._com_height_reference(target)])
         xi = rot.T @ (capture_point(state.com, state.com_velocity, self.com_height) - state.sole[stance][:2])
         if inward * xi[1] <= offset + self.gait_cfg.capture_margin:
             self._start_walking(self.shift_side, k, reactive=False, state=state)
@@ -249,7 +271,7 @@ class Controller:
         """CoM target over the middle of both feet's support, at the nominal height."""
         mid = 0.5 * (state.sole["left"] + state.sole["right"])
         xy = mid[:2] + heading_matrix(self.yaw_ref) @ np.array([self.support_centre, 0.0])
-        return np.array([xy[0], xy[1], self.com_height])
+        return np.array([xy[0], xy[1], self._com_height_reference(xy)])
 
     # ----------------------------------------------------------------- references
     def _plan_step(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> np.ndarray:
@@ -258,7 +280,7 @@ class Controller:
         xy = capture_point_step(state.com, state.com_velocity, stance, phase.swing, phase.remaining,
                                 phase.duration, np.array([command.forward, command.lateral]) + self.velocity_trim, self.yaw_ref,
                                 self.step_width, limit)
-        return np.array([xy[0], xy[1], 0.0])  # on the terrain plane z = 0
+        return self._on_terrain(xy)
 
     def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> TscReference:
         mass = self.model.total_mass
@@ -275,7 +297,7 @@ class Controller:
         height = self.com_height
         acc = np.zeros(3)
         acc[:2] = GRAVITY / height * (state.com[:2] - stance[:2])
-        com_pos = np.array([state.com[0], state.com[1], stance[2] + height])
+        com_pos = np.array([state.com[0], state.com[1], self._com_height_reference(state.com)])
         com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
         wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
         self.step_target = self._plan_step(phase, state, command)
@@ -289,10 +311,10 @@ class Controller:
             stance_xy, rot = stance[:2], heading_matrix(self.yaw_ref)
             step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing,
                                 self.gait_cfg.stride_limit)
-            self.step_target = np.array([*(stance_xy + rot @ step), 0.0])
+            self.step_target = self._on_terrain(stance_xy + rot @ step)
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-        target = swing_target(self.lift_off, self.step_target, landing_yaw, phase.elapsed, phase.duration,
-                              self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
+        target = swing_target(self.lift_off, self.step_target, landing_yaw, self.terrain.plane, phase.elapsed,
+                              phase.duration, self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
         return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
                             torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
                             wrench={phase.stance: wrench}, swing={phase.swing: target})
@@ -321,9 +343,9 @@ class Controller:
             params = planner.parameters(
                 state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
                 self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
-                self.com_height, self.yaw_ref, command.yaw_rate,
+                self.com_height, self.terrain.plane, self.yaw_ref, command.yaw_rate,
                 nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
-                              self.step_width),
+                              self.step_width, self.terrain.plane),
                 [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
             start = time.perf_counter_ns()
             solution = planner.solve(params, now)

@@ -6,9 +6,17 @@
   position-velocity estimator: state [p_base, v_base, p_left_sole, p_right_sole] (12), the IMU
   acceleration (rotated into the world, gravity removed) as input, and per stance foot the leg
   kinematics as measurement: p_sole - p_base = R r(q) and 0 = v_base + omega x R r + R J(q) qd
-  (the sole point does not move while in stance), plus the sole's height on the terrain plane
-  z = 0. A swing foot's position gets a large process noise, so it follows the kinematics freely
-  and is caught again at touchdown.
+  (the sole point does not move while in stance). A swing foot's position gets a large process
+  noise, so it follows the kinematics freely and is caught again at touchdown.
+
+Terrain height. The terrain is not known (Ding et al. 2022, sec. IV-C), so there is no
+measurement of a stance sole's height: a foot's height is set by the leg kinematics while it
+swings and, from its touchdown on, held by its own filter state (the small stance process noise
+`stance_foot_std`), and the base height follows from it. The only height prior is the start
+(`reset`): the standing feet's lowest heel or toe at z = 0. The vertical position is leg odometry,
+so its error grows with the distance walked as the horizontal one does; a prior tying every stance
+sole to a plane would pull the estimate off any terrain that is not that plane (on the 8 degree
+slope, 14 cm per metre).
 
 Units SI; world frame x forward, y left, z up. The estimate is given in Pinocchio's convention
 (q, v; see `stepmpc.model`) and as whole-body CoM position and velocity.
@@ -71,8 +79,8 @@ class StateEstimator:
         self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
 
     def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
-        """Sole points relative to the base, in base axes: position (m), velocity (m/s) due to the
-        joints, and orientation (rotation sole -> base)."""
+        """Sole points relative to the base, in base axes: position (m) and velocity (m/s) due to
+        the joints."""
         q = self.model.configuration(joints)
         v = np.concatenate([np.zeros(6), joint_velocity])
         model, data = self.model.model, self._data
@@ -82,7 +90,7 @@ class StateEstimator:
         for side in SIDES:
             fid = self.model.feet[side].sole
             vel = pin.getFrameVelocity(model, data, fid, _WORLD).linear
-            out[side] = (data.oMf[fid].translation.copy(), vel.copy(), data.oMf[fid].rotation.copy())
+            out[side] = (data.oMf[fid].translation.copy(), vel.copy())
         return out
 
     def reset(self, packet: SensorPacket) -> None:
@@ -132,13 +140,11 @@ class StateEstimator:
             q_proc[6 + 3 * i:9 + 3 * i] = std ** 2 * dt
         self.P = a_mat @ self.P @ a_mat.T + np.diag(q_proc)
 
-        # Measure: leg kinematics of every foot (swing feet only loosely), stance soles on z = 0.
+        # Measure: leg kinematics of every foot (swing feet only loosely), stance-foot velocity.
         legs = self._leg_kinematics(joints, self.joint_velocity)
         rows, values, noise = [], [], []
-        foot = self.model.robot.foot
-        ends = np.array([[-foot.heel_length, 0.0, 0.0], [foot.toe_length, 0.0, 0.0]])  # in the sole frame
         for i, side in enumerate(SIDES):
-            rel, rel_vel, rel_rot = legs[side]
+            rel, rel_vel = legs[side]
             rel_w = rot @ rel
             cols = slice(6 + 3 * i, 9 + 3 * i)
             h = np.zeros((3, N_STATE))
@@ -148,19 +154,13 @@ class StateEstimator:
             values.append(rel_w)
             noise += [cfg.kinematics_std ** 2] * 3
             # A foot that has just touched down may still slide or settle: only a settled stance
-            # foot measures the base velocity and the terrain height.
+            # foot measures the base velocity.
             if contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time:
                 h = np.zeros((3, N_STATE))
                 h[:, 3:6] = -np.eye(3)
                 rows.append(h)
                 values.append(np.cross(omega, rel_w) + rot @ rel_vel)
                 noise += [cfg.velocity_std ** 2] * 3
-                # The lower of heel and toe rests on the terrain plane z = 0.
-                h = np.zeros((1, N_STATE))
-                h[0, cols.start + 2] = 1.0
-                rows.append(h)
-                values.append(np.array([-min((rot @ rel_rot @ ends.T)[2])]))
-                noise.append(cfg.foot_height_std ** 2)
         h = np.vstack(rows)
         z = np.concatenate(values)
         s = h @ self.P @ h.T + np.diag(noise)

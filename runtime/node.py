@@ -24,6 +24,7 @@ import numpy as np
 
 from stepmpc.link import HardwareClient
 from stepmpc.messages import ArmAction, DriveMode, MessageError, VelocityCommand
+from stepmpc.model import SIDES
 
 from .controller import Controller
 
@@ -121,14 +122,15 @@ class RuntimeNode:
             arrays["estimate/seq"] = arrays["estimate/seq"].astype(np.int64)
         arrays.update({"timing/tick_us": np.array(self.stats.tick_us), "timing/tsc_us": np.array(counters.tsc_us),
                        "timing/lmpc_solve_us": np.array(counters.lmpc_solve_us)})
+        arrays.update(terrain_arrays(self.controller.terrain.history))
         return arrays
 
     def write_log(self, path) -> None:
         """Write the runtime log, a NumPy .npz: estimate/* one row per answered packet (seq,
         hw_time s, com_position m world, com_velocity m/s world, rotation base->world,
         gait_frequency_scale K of eq. 15, step_target: the planned step of the swing foot, m
-        world, NaN when none), timing/* compute samples in microseconds, and meta (JSON:
-        strategy, counters)."""
+        world, NaN when none), timing/* compute samples in microseconds, terrain/* one row per
+        terrain plane estimate (`terrain_arrays`), and meta (JSON: strategy, counters)."""
         import json
 
         counters = self.controller.counters
@@ -141,6 +143,20 @@ class RuntimeNode:
 
     def close(self) -> None:
         self.client.close()
+
+
+def terrain_arrays(history) -> dict[str, np.ndarray]:
+    """The terrain estimates (`TerrainEstimator.history`) as log streams: terrain/time (s),
+    side (0 left, 1 right), normal (world) and offset (m) of the plane {c : normal . c = offset},
+    sole (the sole point that gave it, m, world), heading (the foot's, rad from world x) and slope
+    (the plane's along the heading, rad, positive uphill)."""
+    return {"terrain/time": np.array([h.time for h in history], dtype=float),
+            "terrain/side": np.array([SIDES.index(h.side) for h in history], dtype=np.int64),
+            "terrain/normal": np.array([h.plane.normal for h in history], dtype=float).reshape(-1, 3),
+            "terrain/offset": np.array([h.plane.offset for h in history], dtype=float),
+            "terrain/sole": np.array([h.sole for h in history], dtype=float).reshape(-1, 3),
+            "terrain/heading": np.array([h.heading for h in history], dtype=float),
+            "terrain/slope": np.array([h.slope for h in history], dtype=float)}
 
 
 def serve(config, strategy: str, connect=None, velocity=None, log_path=None) -> RuntimeStats:

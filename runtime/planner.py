@@ -4,11 +4,11 @@ the last usable plan, and samples it for the TSC between re-plans (Ding et al. 2
 Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the
 LMPC identifies it with Theta_dot), stance sole point c]; u_t the previous plan's wrench now (the
 weight before the first plan); eta from the gait schedule with Ts = nominal_ts / K (eq. (15));
-terrain plane z = 0; the nominal steps of the footstep regulariser from the capture-point
+the estimated terrain plane as eq. (9)'s P (`terrain.TerrainPlane`); the nominal steps of the footstep regulariser from the capture-point
 heuristic of `stepping` (the first step; the second one stride further), which carries the
 velocity command. x_ref: the horizontal CoM of the 3D linear inverted pendulum rolled out from
 the estimate about the stance sole and then about the nominal steps from their scheduled stages
-on, at the nominal height; torso level at the commanded heading. (A reference advancing straight
+on, at the nominal height above the terrain plane under it; torso level at the commanded heading. (A reference advancing straight
 at the commanded velocity asks the CoM to stop its sway between the feet: the LMPC then narrowed
 the steps toward the CoM, and lost the lateral balance after the push.)
 
@@ -30,6 +30,7 @@ from stepmpc.model import GRAVITY
 
 from .lmpc import LmpcParameters, LmpcSolution, LmpcSolver
 from .stepping import heading_matrix
+from .terrain import TerrainPlane
 
 
 @dataclass
@@ -84,20 +85,22 @@ class LmpcPlanner:
         self.solver.reset()
 
     def parameters(self, com, com_velocity, rotation, angular_velocity, stance, wrench, eta, ts: float,
-                   height: float, yaw_ref: float, yaw_rate: float, nominal_steps, foot_yaw) -> LmpcParameters:
+                   height: float, plane: TerrainPlane, yaw_ref: float, yaw_rate: float, nominal_steps,
+                   foot_yaw) -> LmpcParameters:
         """The problem of the module docstring (arguments SI, world frame; `height` the nominal CoM
-        height above the stance sole, `nominal_steps` (2, 3) the footstep regulariser's targets)."""
+        height above the terrain `plane`, on which the new steps are placed (eq. (9));
+        `nominal_steps` (2, 3) the footstep regulariser's targets)."""
         x_t = np.concatenate([com, pin.rpy.matrixToRpy(rotation), com_velocity, angular_velocity, stance])
         x_t[5] = yaw_ref + np.angle(np.exp(1j * (x_t[5] - yaw_ref)))  # yaw unwrapped next to the reference
         steps = np.arange(1, self.horizon + 1) * ts
         x_ref = np.zeros((self.horizon, 15))
         x_ref[:, 0:2], x_ref[:, 6:8] = lipm_reference(com, com_velocity, stance, eta, ts, nominal_steps, height)
-        x_ref[:, 2] = stance[2] + height
+        x_ref[:, 2] = [plane.height(x, y) + height for x, y in x_ref[:, 0:2]]
         x_ref[:, 5] = yaw_ref + yaw_rate * steps
         x_ref[:, 11] = yaw_rate
         x_ref[:, 12:15] = stance
         return LmpcParameters(x_t=x_t, u_t=np.asarray(wrench, float), x_ref=x_ref, eta=np.asarray(eta, float),
-                              ts=ts, plane_normal=np.array([0.0, 0.0, 1.0]), plane_offset=0.0,
+                              ts=ts, plane_normal=np.array(plane.normal), plane_offset=plane.offset,
                               nominal_steps=np.asarray(nominal_steps, float), foot_yaw=np.asarray(foot_yaw, float),
                               heel_length=self.heel_length, toe_length=self.toe_length)
 
@@ -124,10 +127,11 @@ class LmpcPlanner:
 
 
 def nominal_steps(first: np.ndarray, swing_side: str, yaw: float, velocity_heading, step_time: float,
-                  step_width: float) -> np.ndarray:
+                  step_width: float, plane: TerrainPlane) -> np.ndarray:
     """The footstep regulariser's targets (2, 3): `first` (m, world, e.g. the capture-point step)
-    and the step after it, one commanded stride further and back across by the step width."""
+    and the step after it, one commanded stride further and back across by the step width, both
+    on the terrain `plane` (so that they satisfy eq. (9))."""
     sign = -1.0 if swing_side == "left" else 1.0  # the second step is taken by the other foot
     second = np.array(first[:2], float) + heading_matrix(yaw) @ (np.asarray(velocity_heading, float) * step_time
                                                                  + np.array([0.0, sign * step_width]))
-    return np.array([[first[0], first[1], 0.0], [second[0], second[1], 0.0]])
+    return np.array([[x, y, plane.height(x, y)] for x, y in (first[:2], second)])

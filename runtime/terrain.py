@@ -43,6 +43,23 @@ class TerrainPlane:
 FLAT = TerrainPlane((0.0, 0.0, 1.0), 0.0)
 
 
+@dataclass(frozen=True)
+class TerrainSample:
+    """One estimate: at `time` (s) the `side` foot's sole point `sole` (m, world) gave `plane`;
+    `heading` (rad from world x) is the foot's x axis projected on the ground."""
+
+    time: float
+    side: str
+    plane: TerrainPlane
+    sole: tuple[float, float, float]
+    heading: float
+
+    @property
+    def slope(self) -> float:
+        """The plane's slope along the foot's heading, rad, positive uphill."""
+        return self.plane.slope_along(self.heading)
+
+
 def tangent_plane(sole_position: np.ndarray, sole_rotation: np.ndarray) -> TerrainPlane:
     """The sagittal tangent plane at a foot in contact, from its sole frame {F}: position (m,
     world) and rotation sole -> world. The plane contains the sole point and the foot's x axis
@@ -69,7 +86,7 @@ class TerrainEstimator:
         self.plane = FLAT
         self.contact_since: dict[str, float | None] = {side: None for side in SIDES}
         self.measured: dict[str, bool] = {side: True for side in SIDES}  # standing feet start on FLAT
-        self.history: list[tuple[float, str, TerrainPlane]] = []  # (time s, side, plane) per estimate
+        self.history: list[TerrainSample] = []  # one per estimate
 
     def update(self, time: float, contact: dict[str, bool], sole: dict[str, np.ndarray],
                sole_rotation: dict[str, np.ndarray]) -> TerrainPlane:
@@ -84,5 +101,7 @@ class TerrainEstimator:
             if not self.measured[side] and time - self.contact_since[side] >= self.settle_s:
                 self.plane = tangent_plane(sole[side], sole_rotation[side])
                 self.measured[side] = True
-                self.history.append((time, side, self.plane))
+                rotation = np.asarray(sole_rotation[side], float)
+                self.history.append(TerrainSample(time, side, self.plane, tuple(float(v) for v in sole[side]),
+                                                  float(np.arctan2(rotation[1, 0], rotation[0, 0]))))
         return self.plane

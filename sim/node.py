@@ -21,7 +21,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 from stepmpc.link import Publisher, hardware_session, keys, subscribe
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
@@ -59,6 +59,7 @@ class EmulatorNode:
         self.counters = Counters()
         self.recorder = SessionRecorder({
             "scenario": emulator.scenario.name, "seed": emulator.seed,
+            "terrain": asdict(emulator.scenario.terrain),
             "timing": "lockstep" if lockstep else "realtime", "state_source": "oracle" if oracle else "sensors",
             "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
             "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,

@@ -9,6 +9,12 @@ emulator's armed run (process start-up excluded). The forward velocity is measur
 frame of the robot at the start of the window, over the window where the scenario commands a
 non-zero forward velocity, from `SETTLE_S` after the command starts (the stand-to-walk
 transition is not tracking).
+
+On a terrain that is not flat, `terrain` compares the runtime's terrain estimates (one per
+touchdown, from proprioception; `stepmpc.runtime.terrain`) with the scenario's terrain: the
+estimated slope along the foot's heading against the true slope at the true contact point, in
+degrees; and the largest amplitude crossed, the terrain's amplitude (`Terrain.amplitude_at`) at
+the farthest x the CoM reached before the fall or the end.
 """
 
 from __future__ import annotations
@@ -80,6 +86,35 @@ def forward_window(time: np.ndarray, commanded_forward: np.ndarray) -> np.ndarra
     return walking & (time >= start)
 
 
+def terrain_slope_errors(terrain, estimates: dict[str, np.ndarray], est_time: np.ndarray, est_com: np.ndarray,
+                         truth_time: np.ndarray, truth_com: np.ndarray) -> np.ndarray:
+    """Estimated minus true terrain slope at each terrain estimate, rad. `estimates` holds the
+    runtime log's terrain/time, sole, heading and slope (`stepmpc.runtime.node.terrain_arrays`,
+    keys without the prefix); the true contact point is the estimated sole moved by the CoM
+    estimate's error at that time (leg odometry drifts, the leg's kinematics barely err), from the
+    estimated (est_time s, est_com m) and true (truth_time, truth_com) CoM tracks, world frame."""
+    times = np.asarray(estimates["time"], float)
+    if times.size == 0:
+        return np.zeros(0)
+    est_rows = np.clip(np.searchsorted(est_time, times), 0, len(est_time) - 1)
+    truth_rows = np.clip(np.searchsorted(truth_time, times), 0, len(truth_time) - 1)
+    contact = estimates["sole"][:, :2] + truth_com[truth_rows, :2] - est_com[est_rows, :2]
+    truth = terrain.slope_along(contact[:, 0], contact[:, 1], estimates["heading"])
+    return np.asarray(estimates["slope"], float) - truth
+
+
+def _terrain_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], terrain) -> dict:
+    estimates = {key.split("/", 1)[1]: np.asarray(runtime_log[key]) for key in runtime_log
+                 if key.startswith("terrain/")}
+    errors = np.degrees(terrain_slope_errors(terrain, estimates, np.asarray(runtime_log["estimate/hw_time"]),
+                                             np.asarray(runtime_log["estimate/com_position"]), truth["hw_time"],
+                                             truth["com_position"])) if estimates else np.zeros(0)
+    return {"largest_amplitude_crossed_m": float(terrain.amplitude_at(np.max(truth["com_position"][:, 0]))),
+            "slope_error_deg": {"rms": float(np.sqrt(np.mean(errors ** 2))) if errors.size else None,
+                                "max": float(np.max(np.abs(errors))) if errors.size else None},
+            "touchdowns": int(errors.size)}
+
+
 def _final_speed(time: np.ndarray, com_velocity: np.ndarray, window_s: float = 0.5) -> float:
     """Mean horizontal CoM speed over the last `window_s` seconds, m/s (0 for an empty run)."""
     if time.size == 0:
@@ -144,7 +179,17 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         summary["final_drive_mode"] = int(status["drive_mode"][-1])
     if runtime_log is not None:
         summary.update(_runtime_figures(runtime_log, truth, rotation))
+    terrain = scenario_terrain(meta)
+    if terrain is not None and terrain.type != "flat" and time.size:
+        summary["terrain"] = _terrain_figures(runtime_log or {}, truth, terrain)
     return summary
+
+
+def scenario_terrain(meta: dict):
+    """The scenario's `Terrain` recorded in an emulator log's meta (None for a log without it)."""
+    from stepmpc.config.scenario import Terrain
+
+    return Terrain(**meta["terrain"]) if "terrain" in meta else None
 
 
 def _runtime_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], rotation: np.ndarray) -> dict:

@@ -1,5 +1,6 @@
 """State estimator settings (`config/estimator.toml`): noise levels of the base Kalman filter and
-the joint-velocity filter. Units SI."""
+the joint-velocity filter, and when a new stance foot gives the terrain plane (runtime/terrain.py).
+Units SI."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ class EstimatorConfig:
     velocity_std: float = field(metadata=check(gt=0.0, unit="m/s", doc="stance leg velocity measurement"))
     touchdown_settle_time: float = field(metadata=check(ge=0.0, le=0.2, unit="s",
                                                         doc="a new stance foot measures only after this"))
-    foot_height_std: float = field(metadata=check(gt=0.0, unit="m", doc="stance sole on the terrain plane"))
+    terrain_settle_time: float = field(metadata=check(ge=0.0, le=0.2, unit="s",
+                                                      doc="a new stance foot gives the terrain plane after this"))
 
     def validate(self) -> None:
         if self.swing_foot_std <= self.stance_foot_std:

@@ -55,6 +55,25 @@ class Terrain:
         amplitude = self.amplitude * np.clip(s / self.ramp_length, 0.0, 1.0)
         return amplitude * np.sin(2.0 * math.pi * s / self.wavelength) + 0.0 * np.asarray(y, float)
 
+    def amplitude_at(self, x):
+        """How much terrain there is at x (m): the wave field's amplitude A(x), the slope's rise
+        above the flat start, 0 for flat ground. m, numpy arrays accepted."""
+        import numpy as np
+
+        if self.type == "wavefield":
+            return self.amplitude * np.clip((np.asarray(x, float) - self.x_start) / self.ramp_length, 0.0, 1.0)
+        return self.height(x)
+
+    def slope_along(self, x, y, heading, step: float = 1e-4):
+        """The terrain's slope (rad, positive uphill) at (x, y) along the horizontal direction
+        `heading` (rad from world x): the height's central difference over +-`step` m. At the
+        slope's kink this is the mean of the two sides."""
+        import numpy as np
+
+        dx, dy = step * np.cos(heading), step * np.sin(heading)
+        rise = self.height(np.asarray(x) + dx, np.asarray(y) + dy) - self.height(np.asarray(x) - dx, np.asarray(y) - dy)
+        return np.arctan(rise / (2.0 * step))
+
 
 @dataclass(frozen=True)
 class Push:

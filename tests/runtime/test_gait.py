@@ -11,6 +11,7 @@ from stepmpc.runtime.agf import AdaptiveGaitFrequency
 from stepmpc.runtime.gait import STAND, GaitScheduler
 from stepmpc.runtime.stepping import capture_point, capture_point_step, clamp_stride
 from stepmpc.runtime.swing import swing_target
+from stepmpc.runtime.terrain import FLAT
 
 
 @pytest.fixture
@@ -63,22 +64,22 @@ def test_eta_marks_the_stages_holding_touchdowns(gait_cfg):
 
 def test_swing_goes_from_lift_off_to_landing_clearing_the_height():
     start, end = np.array([0.0, 0.1, 0.0]), np.array([0.3, 0.15, 0.0])
-    first = swing_target(start, end, 0.2, 0.0, 0.3, 0.07, 0.3)
+    first = swing_target(start, end, 0.2, FLAT, 0.0, 0.3, 0.07, 0.3)
     np.testing.assert_allclose(first.position, start)
     np.testing.assert_allclose(first.velocity, 0.0, atol=1e-12)
-    mid = swing_target(start, end, 0.2, 0.15, 0.3, 0.07, 0.3)
+    mid = swing_target(start, end, 0.2, FLAT, 0.15, 0.3, 0.07, 0.3)
     assert abs(mid.position[2] - 0.07) < 1e-12
-    last = swing_target(start, end, 0.2, 0.3 - 1e-9, 0.3, 0.07, 0.3)
+    last = swing_target(start, end, 0.2, FLAT, 0.3 - 1e-9, 0.3, 0.07, 0.3)
     np.testing.assert_allclose(last.position, end, atol=1e-6)
     np.testing.assert_allclose(last.velocity, 0.0, atol=1e-5)
     assert abs(math.atan2(last.rotation[1, 0], last.rotation[0, 0]) - 0.2) < 1e-12  # landing heading, level
-    late = swing_target(start, end, 0.2, 0.35, 0.3, 0.07, 0.3)
+    late = swing_target(start, end, 0.2, FLAT, 0.35, 0.3, 0.07, 0.3)
     assert late.position[2] == pytest.approx(-0.3 * 0.05)  # keeps descending until contact
     # Velocity is the derivative of position (finite differences).
     t, h = 0.1, 1e-6
-    numeric = (swing_target(start, end, 0.2, t + h, 0.3, 0.07, 0.3).position
-               - swing_target(start, end, 0.2, t - h, 0.3, 0.07, 0.3).position) / (2 * h)
-    np.testing.assert_allclose(swing_target(start, end, 0.2, t, 0.3, 0.07, 0.3).velocity, numeric, rtol=1e-5)
+    numeric = (swing_target(start, end, 0.2, FLAT, t + h, 0.3, 0.07, 0.3).position
+               - swing_target(start, end, 0.2, FLAT, t - h, 0.3, 0.07, 0.3).position) / (2 * h)
+    np.testing.assert_allclose(swing_target(start, end, 0.2, FLAT, t, 0.3, 0.07, 0.3).velocity, numeric, rtol=1e-5)
 
 
 def test_capture_point_step_stops_a_lipm_in_one_step_when_unbounded():

@@ -6,6 +6,7 @@ import pytest
 from stepmpc.model import GRAVITY
 from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
 from stepmpc.runtime.stepping import capture_point_step
+from stepmpc.runtime.terrain import FLAT
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +24,8 @@ def problem(planner, robot_model, velocity=(0.3, 0.0)):
     first = np.array([0.1, 0.12, 0.0])
     return planner.parameters(
         com, np.array([*velocity, 0.0]), np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]),
-        eta, planner.cfg.nominal_ts, 0.58, 0.0, 0.0,
-        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25), [0.0, 0.0, 0.0])
+        eta, planner.cfg.nominal_ts, 0.58, FLAT, 0.0, 0.0,
+        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25, FLAT), [0.0, 0.0, 0.0])
 
 
 def test_reference_is_the_pendulum_about_the_stance_then_about_the_nominal_step(planner, robot_model):
@@ -74,7 +75,8 @@ def single_stance(planner, robot_model, velocity: float):
     first = capture_point_step(com, com_velocity, stance, "left", 7 * ts, 0.3, np.zeros(2), 0.0, 0.25, None)
     params = planner.parameters(
         com, com_velocity, np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]), eta, ts,
-        height, 0.0, 0.0, nominal_steps(np.array([*first, 0.0]), "left", 0.0, np.zeros(2), 0.3, 0.25), [0.0, 0.0, 0.0])
+        height, FLAT, 0.0, 0.0, nominal_steps(np.array([*first, 0.0]), "left", 0.0, np.zeros(2), 0.3, 0.25, FLAT),
+        [0.0, 0.0, 0.0])
     solution = planner.solve(params, now=0.0)
     assert solution.status.usable, solution.status
     return solution, params
