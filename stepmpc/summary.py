@@ -59,10 +59,10 @@ def yaw_rad(rotation: np.ndarray) -> np.ndarray:
     return np.arctan2(rotation[..., 1, 0], rotation[..., 0, 0])
 
 
-def touchdowns(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05) -> list[tuple[int, int]]:
-    """(tick index, side 0 left / 1 right) of every touchdown: a rising edge of a foot's contact
-    flag after at least `min_swing_s` seconds in the air (a flicker, or the first settling on the
-    ground, is no step)."""
+def swings(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05) -> list[tuple[int, int, float]]:
+    """(tick index, side 0 left / 1 right, swing time s) of every touchdown: a rising edge of a
+    foot's contact flag after at least `min_swing_s` seconds in the air (a flicker, or the first
+    settling on the ground, is no step); the swing time runs from the foot's lift-off."""
     flags = np.asarray(contact) > 0.5
     events = []
     for side in range(flags.shape[1]):
@@ -70,11 +70,16 @@ def touchdowns(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05)
         for tick, touching in enumerate(flags[:, side]):
             if touching:
                 if lift_off is not None and time[tick] - lift_off >= min_swing_s:
-                    events.append((tick, side))
+                    events.append((tick, side, float(time[tick] - lift_off)))
                 lift_off = None
             elif lift_off is None and tick > 0:
                 lift_off = time[tick]
     return sorted(events)
+
+
+def touchdowns(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05) -> list[tuple[int, int]]:
+    """(tick index, side) of every touchdown (see `swings`)."""
+    return [(tick, side) for tick, side, _ in swings(time, contact, min_swing_s)]
 
 
 def forward_window(time: np.ndarray, commanded_forward: np.ndarray) -> np.ndarray:
