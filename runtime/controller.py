@@ -41,7 +41,7 @@ from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
 from .terrain import TerrainEstimator, TerrainPlane
-from .tsc import TaskSpaceController, TscReference, static_wrenches
+from .tsc import FootTarget, TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
 
@@ -103,6 +103,7 @@ class Controller:
         self.shift_side: str | None = None  # the foot to lift once the stand-to-walk weight shift is done
         self.lift_off: np.ndarray | None = None
         self.step_target: np.ndarray | None = None
+        self.swing_target: FootTarget | None = None  # the swing foot's target of the last walking tick
         self.state: EstimatedState | None = None
 
     # ----------------------------------------------------------------- packets
@@ -200,7 +201,8 @@ class Controller:
             want_stop = (not self._walk_requested(command)
                          and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
                          and self._capture_outside_feet(state) is None)
-            if gait.advance(dt, k, self._height_above_terrain(state.sole[swing]), want_stop):
+            height = self._height_above_terrain(state.sole[swing])
+            if gait.advance(dt, k, height, want_stop, self._blocked(swing, state)):
                 self.counters.touchdowns += 1
                 self._trim_velocity(state, command)
                 if gait.mode == WALK:
@@ -210,6 +212,15 @@ class Controller:
         if gait.mode == STAND and self.stand_com is None:
             self.stand_com = self._standing_com(state)
         return gait.phase()
+
+    def _blocked(self, swing: str, state: EstimatedState) -> bool:
+        """Whether the swing foot is held up: more than touchdown_height above last tick's swing
+        target and descending slower than touchdown_stall_speed (a crest above the estimated plane)."""
+        if self.swing_target is None:
+            return False
+        above = state.sole[swing][2] - self.swing_target.position[2]
+        return bool(above > self.gait_cfg.touchdown_height
+                    and state.sole_velocity[swing][2] > -self.gait_cfg.touchdown_stall_speed)
 
     def _height_above_terrain(self, point: np.ndarray) -> float:
         """Height (m) of a world point above the estimated terrain plane, along the vertical."""
@@ -313,8 +324,9 @@ class Controller:
                                 self.gait_cfg.stride_limit)
             self.step_target = self._on_terrain(stance_xy + rot @ step)
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-        target = swing_target(self.lift_off, self.step_target, landing_yaw, self.terrain.plane, phase.elapsed,
-                              phase.duration, self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
+        target = self.swing_target = swing_target(self.lift_off, self.step_target, landing_yaw, self.terrain.plane,
+                                                  phase.elapsed, phase.duration, self.gait_cfg.swing_height,
+                                                  self.gait_cfg.descent_speed)
         return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
                             torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
                             wrench={phase.stance: wrench}, swing={phase.swing: target})

@@ -43,7 +43,8 @@ class EstimatedState:
 
     q (25) and v (24) in Pinocchio's convention; `rotation` base -> world; `angular_velocity`
     of the torso in the world; `com`, `com_velocity` of the whole body; `sole` the sole point
-    {F} position of each foot from the kinematics of the estimated base."""
+    {F} position of each foot from the kinematics of the estimated base, `sole_velocity` its
+    velocity (m/s, world) and `sole_rotation` its orientation (sole -> world)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -53,6 +54,7 @@ class EstimatedState:
     com_velocity: np.ndarray
     sole: dict[str, np.ndarray]
     sole_rotation: dict[str, np.ndarray]
+    sole_velocity: dict[str, np.ndarray]
 
 
 def quat_to_rotation(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -179,5 +181,8 @@ class StateEstimator:
         pin.updateFramePlacements(model, data)
         sole = {side: data.oMf[self.model.feet[side].sole].translation.copy() for side in SIDES}
         sole_rotation = {side: data.oMf[self.model.feet[side].sole].rotation.copy() for side in SIDES}
+        sole_velocity = {side: pin.getFrameVelocity(model, data, self.model.feet[side].sole, _WORLD).linear.copy()
+                         for side in SIDES}
         return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com,
-                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation)
+                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation,
+                              sole_velocity=sole_velocity)

@@ -1,13 +1,17 @@
 """Gait schedule: standing (double support), and walking as single support alternating between
 the feet with no double support and no aerial phase (Ding et al. 2022, sec. II-A).
 
-Walking is a sequence of steps of duration stance_duration / K (K from the adaptive gait
-frequency, eq. (15)); in each step one foot stands and the other swings. A swing ends at the
-scheduled time, earlier if the foot touches down late in the swing (early touchdown), or up to
-`late_touchdown_time` later while the foot is still in the air (late touchdown: the swing target
-keeps descending). Standing starts walking when the velocity command asks for motion or the
-capture point leaves the feet; walking comes to stand at a touchdown when the command is zero
-and the CoM has slowed down. `eta` gives the LMPC its step schedule. Times in s.
+Walking is a sequence of steps of duration stance_duration / K (K from the adaptive gait frequency,
+eq. (15)); in each step one foot stands and the other swings. A swing ends when the foot touches
+down late enough in the swing (from `early_touchdown_phase` on): its sole within `touchdown_height`
+of the terrain the controller estimates, or blocked above its target (on uneven ground a crest
+meets the foot before the estimated plane does: the foot stops, held above the target it is driven
+to). On time this is the scheduled end; before it an early touchdown; and while the foot is still
+in the air the swing goes on for up to `late_touchdown_time` (a late touchdown, in a trough: the
+swing target keeps descending), after which it ends anyway. Standing starts walking when the
+velocity command asks for motion or the capture point leaves the feet; walking comes to stand at a
+touchdown when the command is zero and the CoM has slowed down. `eta` gives the LMPC its step
+schedule. Times in s.
 """
 
 from __future__ import annotations
@@ -70,17 +74,19 @@ class GaitScheduler:
         self.duration = (self.cfg.reactive_step_duration if reactive else self.cfg.stance_duration) / k
         self.steps = 0
 
-    def advance(self, dt: float, k: float, swing_height: float, want_stop: bool) -> bool:
+    def advance(self, dt: float, k: float, swing_height: float, want_stop: bool, blocked: bool = False) -> bool:
         """Advance dt (s) while walking, K the gait frequency factor, `swing_height` the swing
-        sole's height above the terrain (m). Returns True at a touchdown (the feet swap, or
-        the robot comes to stand when `want_stop`)."""
+        sole's height above the estimated terrain (m), `blocked` whether the swing foot is held
+        up above its target (see module docstring). Returns True at a touchdown (the feet swap,
+        or the robot comes to stand when `want_stop`)."""
         if self.mode != WALK:
             return False
         self.elapsed += dt
         cfg = self.cfg
         # Early touchdown: contact late in the swing ends it; late: past the schedule the swing
         # goes on (descending) until contact, or until late_touchdown_time has passed.
-        landed = self.elapsed >= cfg.early_touchdown_phase * self.duration and swing_height < cfg.touchdown_height
+        landed = (self.elapsed >= cfg.early_touchdown_phase * self.duration
+                  and (swing_height < cfg.touchdown_height or blocked))
         overdue = self.elapsed >= self.duration + cfg.late_touchdown_time
         if not (landed or overdue):
             return False

@@ -1,16 +1,17 @@
 """The LMPC as the stepping strategy: builds its problem from the estimate and the gait, keeps
 the last usable plan, and samples it for the TSC between re-plans (Ding et al. 2022, sec. II).
 
-Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the
-LMPC identifies it with Theta_dot), stance sole point c]; u_t the previous plan's wrench now (the
-weight before the first plan); eta from the gait schedule with Ts = nominal_ts / K (eq. (15));
-the estimated terrain plane as eq. (9)'s P (`terrain.TerrainPlane`); the nominal steps of the footstep regulariser from the capture-point
-heuristic of `stepping` (the first step; the second one stride further), which carries the
-velocity command. x_ref: the horizontal CoM of the 3D linear inverted pendulum rolled out from
-the estimate about the stance sole and then about the nominal steps from their scheduled stages
-on, at the nominal height above the terrain plane under it; torso level at the commanded heading. (A reference advancing straight
-at the commanded velocity asks the CoM to stop its sway between the feet: the LMPC then narrowed
-the steps toward the CoM, and lost the lateral balance after the push.)
+Problem. x_t = [CoM, torso roll-pitch-yaw, CoM velocity, torso angular velocity (world; the LMPC
+identifies it with Theta_dot), stance sole point c]; u_t the previous plan's wrench now (the weight
+before the first plan); eta from the gait schedule with Ts = nominal_ts / K (eq. (15)); the
+estimated terrain plane as eq. (9)'s P (`terrain.TerrainPlane`); the nominal steps of the footstep
+regulariser from the capture-point heuristic of `stepping` (the first step; the second one stride
+further), which carries the velocity command. x_ref: the horizontal CoM of the 3D linear inverted
+pendulum rolled out from the estimate about the stance sole and then about the nominal steps from
+their scheduled stages on, at the nominal height above the terrain plane under it; torso level at
+the commanded heading. (A reference advancing straight at the commanded velocity asks the CoM to
+stop its sway between the feet: the LMPC then narrowed the steps toward the CoM, and lost the
+lateral balance after the push.)
 
 Fault handling: a solve that is not usable (iteration cap, infeasible, ...) keeps the previous
 plan, read further along in time (the plan "shifted"), and is counted by the caller.

@@ -49,7 +49,7 @@ def landing_rotation(yaw: float, plane: TerrainPlane) -> np.ndarray:
 def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, plane: TerrainPlane, elapsed: float,
                  duration: float, height: float, descent_speed: float) -> FootTarget:
     """Sole target `elapsed` s into a swing of `duration` s from `lift_off` to `landing` (m, world;
-    landing on `plane`), its apex `height` m above the higher of the two; after `duration`,
+    landing on `plane`), at mid-swing `height` m above the higher of the two; after `duration`,
     lowering at `descent_speed` m/s."""
     lift_off, landing = np.asarray(lift_off, float), np.asarray(landing, float)
     rotation = landing_rotation(landing_yaw, plane)

@@ -45,6 +45,8 @@ class GaitConfig:
     swing_height: float = field(metadata=check(gt=0.0, le=0.3, unit="m", doc="swing clearance above the line"))
     touchdown_height: float = field(metadata=check(gt=0.0, le=0.05, unit="m",
                                                    doc="a late-swing sole this low counts as landed"))
+    touchdown_stall_speed: float = field(metadata=check(gt=0.0, le=1.0, unit="m/s",
+                                                        doc="a swing foot held above its target descends slower"))
     early_touchdown_phase: float = field(metadata=check(gt=0.0, lt=1.0, doc="earliest phase a touchdown counts"))
     late_touchdown_time: float = field(metadata=check(ge=0.0, le=0.5, unit="s",
                                                       doc="swing extended at most this long waiting for contact"))

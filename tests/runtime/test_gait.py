@@ -50,6 +50,18 @@ def test_early_touchdown_ends_the_step_and_a_stop_request_comes_to_stand(gait_cf
     assert gait.phase().mode == STAND
 
 
+def test_a_foot_blocked_above_the_plane_lands_early_but_not_before_the_early_phase(gait_cfg):
+    # A crest above the estimated plane: the sole stays 2 cm up, held above its target.
+    gait = GaitScheduler(gait_cfg)
+    gait.start_walking("left", k=1.0)
+    duration = gait.phase().duration
+    t, dt = 0.0, 0.002
+    while not gait.advance(dt, 1.0, swing_height=0.02, want_stop=False, blocked=True):
+        t += dt
+    assert abs(t - gait_cfg.early_touchdown_phase * duration) < 2 * dt  # early, not the late extension
+    assert gait.phase().stance == "left"
+
+
 def test_eta_marks_the_stages_holding_touchdowns(gait_cfg):
     gait = GaitScheduler(dataclasses.replace(gait_cfg, stance_duration=0.3))
     assert not gait.eta(10, 0.04).any()  # standing: no step

@@ -6,7 +6,7 @@ import pytest
 from stepmpc.model import GRAVITY
 from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
 from stepmpc.runtime.stepping import capture_point_step
-from stepmpc.runtime.terrain import FLAT
+from stepmpc.runtime.terrain import FLAT, TerrainPlane
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +15,7 @@ def planner(config, robot_model):
     return LmpcPlanner(config.lmpc, robot_model.total_mass, foot.heel_length, foot.toe_length)
 
 
-def problem(planner, robot_model, velocity=(0.3, 0.0)):
+def problem(planner, robot_model, velocity=(0.3, 0.0), plane=FLAT):
     mass = robot_model.total_mass
     stance = np.array([0.0, -0.12, 0.0])
     com = np.array([0.02, -0.06, 0.58])
@@ -24,8 +24,8 @@ def problem(planner, robot_model, velocity=(0.3, 0.0)):
     first = np.array([0.1, 0.12, 0.0])
     return planner.parameters(
         com, np.array([*velocity, 0.0]), np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]),
-        eta, planner.cfg.nominal_ts, 0.58, FLAT, 0.0, 0.0,
-        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25, FLAT), [0.0, 0.0, 0.0])
+        eta, planner.cfg.nominal_ts, 0.58, plane, 0.0, 0.0,
+        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25, plane), [0.0, 0.0, 0.0])
 
 
 def test_reference_is_the_pendulum_about_the_stance_then_about_the_nominal_step(planner, robot_model):
@@ -61,6 +61,24 @@ def test_plan_starts_at_the_state_and_is_sampled_between_stages(planner, robot_m
     assert abs(solution.step1[2]) < 1e-6  # on the terrain plane z = 0
     late = planner.sample(1.0 + 100 * ts)  # past the horizon: the plan's end holds
     np.testing.assert_allclose(late.com, solution.x[-1, 0:3], atol=1e-9)
+
+
+def test_on_a_slope_the_steps_and_the_com_reference_follow_the_terrain_plane(planner, robot_model):
+    # Eq. (9): an 8 degree uphill plane through the stance sole (at the origin of the problem).
+    slope = np.radians(8.0)
+    normal = np.array([-np.sin(slope), 0.0, np.cos(slope)])
+    plane = TerrainPlane(tuple(normal), float(normal @ np.array([0.0, -0.12, 0.0])))
+    params = problem(planner, robot_model, plane=plane)
+    np.testing.assert_allclose(params.plane_normal, normal)
+    for step in params.nominal_steps:  # the regulariser's targets lie on the plane
+        assert normal @ step == pytest.approx(plane.offset, abs=1e-12)
+    heights = [plane.height(x, y) + 0.58 for x, y in params.x_ref[:, 0:2]]
+    np.testing.assert_allclose(params.x_ref[:, 2], heights)  # nominal height above the plane under the CoM
+    solution = planner.solve(params, now=0.0)
+    assert solution.status.usable, solution.status
+    for step in (solution.step1, solution.step2):
+        assert normal @ step == pytest.approx(plane.offset, abs=1e-4)
+    assert solution.step1[2] > 0.01  # a step forward up the slope is a step up
 
 
 def single_stance(planner, robot_model, velocity: float):

@@ -1,9 +1,16 @@
-"""The terrain plane from a foot's pose (Ding et al. 2022, eq. (9), sec. IV-C)."""
+"""The terrain plane from a foot's pose (Ding et al. 2022, eq. (9), sec. IV-C), and what the
+controller does with it: swing landings on the plane, capture-point steps at its height."""
 
 import numpy as np
 import pytest
 
-from stepmpc.runtime.terrain import FLAT, TerrainEstimator, tangent_plane
+from stepmpc.messages import VelocityCommand
+from stepmpc.runtime.controller import Controller
+from stepmpc.runtime.gait import GaitPhase
+from stepmpc.runtime.swing import landing_rotation, swing_target
+from stepmpc.runtime.terrain import FLAT, TerrainEstimator, TerrainPlane, tangent_plane
+
+from test_controller import standing_packet
 
 
 def rotation(roll=0.0, pitch=0.0, yaw=0.0):
@@ -49,3 +56,50 @@ def test_estimator_measures_each_new_stance_once_after_it_settles():
     assert len(estimator.history) == 1
     estimator.update(0.5, both, sole, {"left": np.eye(3), "right": np.eye(3)})
     assert len(estimator.history) == 1  # once per stance
+
+
+def uphill(slope: float, through=(0.0, 0.0, 0.0), heading: float = 0.0) -> TerrainPlane:
+    """The plane rising by `slope` (rad) along `heading` (rad) through the point `through` (m)."""
+    normal = np.array([-np.sin(slope) * np.cos(heading), -np.sin(slope) * np.sin(heading), np.cos(slope)])
+    return TerrainPlane(tuple(normal), float(normal @ np.asarray(through)))
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.5])
+def test_the_swing_foot_lands_with_heel_and_toe_on_a_tilted_plane(config, yaw):
+    foot = config.robot.foot
+    plane = uphill(np.radians(8.0), heading=0.3)
+    landing = np.array([0.3, 0.1, plane.height(0.3, 0.1)])
+    target = swing_target(np.zeros(3), landing, yaw, plane, 0.3 - 1e-9, 0.3, 0.07, 0.3)
+    np.testing.assert_allclose(target.position, landing, atol=1e-6)
+    np.testing.assert_allclose(target.rotation, landing_rotation(yaw, plane))
+    along = target.rotation[:, 0]
+    for end in (-foot.heel_length, foot.toe_length):  # the line foot lies on the plane
+        point = landing + end * along
+        assert point[2] == pytest.approx(plane.height(point[0], point[1]), abs=1e-9)
+    assert abs(target.rotation[2, 1]) < 1e-12  # the foot's y axis level: no roll
+    assert np.arctan2(along[1], along[0]) == pytest.approx(yaw)  # at the planned heading
+
+
+@pytest.mark.parametrize("landing_z", [0.05, -0.05])
+def test_the_swing_apex_clears_the_higher_of_lift_off_and_landing(landing_z):
+    lift_off, landing = np.zeros(3), np.array([0.3, 0.0, landing_z])
+    heights = [swing_target(lift_off, landing, 0.0, FLAT, t, 0.3, 0.07, 0.3).position[2]
+               for t in np.linspace(0.0, 0.3, 301)]
+    assert heights[150] == pytest.approx(max(0.0, landing_z) + 0.07, abs=1e-12)  # at mid-swing
+
+
+def test_the_capture_point_step_is_placed_on_the_estimated_plane(config, robot_model):
+    controller = Controller(config, "cp-bounded")
+    controller.step(standing_packet(robot_model, 1), VelocityCommand())
+    controller.yaw_ref = 0.0
+    controller.terrain.plane = plane = uphill(np.radians(8.0), through=controller.state.sole["right"])
+    phase = GaitPhase("walk", "right", "left", 0.1, 0.3, {"right": True, "left": False})
+    flat_step = Controller(config, "cp-bounded")
+    flat_step.step(standing_packet(robot_model, 1), VelocityCommand())
+    flat_step.yaw_ref = 0.0
+    command = VelocityCommand(forward=0.3)
+    step = controller._plan_step(phase, controller.state, command)
+    flat = flat_step._plan_step(phase, flat_step.state, command)
+    np.testing.assert_allclose(step[:2], flat[:2])  # the same capture point
+    assert step[2] == pytest.approx(plane.height(step[0], step[1]), abs=1e-12)  # at the plane's height
+    assert step[2] - flat[2] > 0.005  # ahead of the stance foot: up the slope

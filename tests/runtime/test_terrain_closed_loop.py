@@ -1,0 +1,46 @@
+"""Issue 6, the wave field, shortened, in lockstep against the emulator (sensor noise and latency
+as configured): the controller is not given the terrain; it estimates the slope at each contact
+from proprioception (Ding et al. 2022, sec. IV-C) and walks up the 8 degree slope and across the
+first metres of the wave field."""
+
+import numpy as np
+import pytest
+
+from stepmpc.config.scenario import load_scenario
+from stepmpc.runtime.node import terrain_arrays
+from stepmpc.summary import terrain_slope_errors
+
+from runtime_closed_loop import run
+
+STRATEGIES = ["lmpc", "cp-bounded"]
+
+
+def slope_errors(result, terrain):
+    """Estimated minus true slope at each terrain estimate (rad), with the estimates."""
+    estimates = {key.split("/", 1)[1]: value for key, value in terrain_arrays(result.controller.terrain.history).items()}
+    return terrain_slope_errors(terrain, estimates, result.time, result.est_com, result.time, result.com), estimates
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_the_slope_estimated_at_touchdown_is_within_a_degree_on_the_8_degree_slope(config, strategy):
+    result = run(config, "slope", 8.0, strategy=strategy)  # 0.3 m/s from t = 1 s, the slope from x = 0.5 m
+    assert result.fall is None, result.fall
+    terrain = load_scenario("slope").terrain
+    errors, estimates = slope_errors(result, terrain)
+    # A foot across the kink at x_start has no single slope under it: only feet wholly on the slope.
+    on_slope = estimates["sole"][:, 0] - config.robot.foot.heel_length > terrain.x_start
+    assert on_slope.sum() >= 10, estimates["sole"][:, 0]
+    assert np.degrees(np.abs(errors[on_slope])).max() < 1.0, np.degrees(errors[on_slope])
+    assert result.com[-1, 0] > 1.0  # it climbed
+    # Without a flat-ground prior the estimate follows the climb (leg odometry: it drifts slowly).
+    assert np.abs(result.est_com[:, 2] - result.com[:, 2]).max() < 0.1
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_crosses_the_first_metres_of_the_wave_field(config, strategy):
+    result = run(config, "wavefield", 8.0, strategy=strategy)  # 0.4 m/s from t = 1 s
+    assert result.fall is None, result.fall
+    assert result.com[-1, 0] > 2.0  # over the first wave crest (x = 1 m) and into the second wave
+    assert result.mean_velocity(4.0, 8.0)[0] > 0.3
+    errors, _ = slope_errors(result, load_scenario("wavefield").terrain)
+    assert len(errors) >= 20 and np.degrees(np.abs(errors)).max() < 1.0, np.degrees(errors)
