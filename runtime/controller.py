@@ -40,7 +40,7 @@ from .gait import STAND, WALK, GaitPhase, GaitScheduler
 from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
-from .terrain import TerrainEstimator, TerrainPlane
+from .terrain import TerrainEstimator
 from .tsc import FootTarget, TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
@@ -279,7 +279,7 @@ class Controller:
             self.stand_com = None
 
     def _standing_com(self, state: EstimatedState) -> np.ndarray:
-        """CoM target over the middle of both feet's support, at the nominal height."""
+        """CoM target over the middle of both feet's support, at the nominal height above the terrain."""
         mid = 0.5 * (state.sole["left"] + state.sole["right"])
         xy = mid[:2] + heading_matrix(self.yaw_ref) @ np.array([self.support_centre, 0.0])
         return np.array([xy[0], xy[1], self._com_height_reference(xy)])

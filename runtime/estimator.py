@@ -7,12 +7,15 @@
   acceleration (rotated into the world, gravity removed) as input, and per stance foot the leg
   kinematics as measurement: p_sole - p_base = R r(q) and 0 = v_base + omega x R r + R J(q) qd
   (the sole point does not move while in stance). A swing foot's position gets a large process
-  noise, so it follows the kinematics freely and is caught again at touchdown.
+  noise, so it follows the kinematics freely and is caught again once it has settled after its
+  touchdown.
 
-Terrain height. The terrain is not known (Ding et al. 2022, sec. IV-C), so there is no
-measurement of a stance sole's height: a foot's height is set by the leg kinematics while it
-swings and, from its touchdown on, held by its own filter state (the small stance process noise
-`stance_foot_std`), and the base height follows from it. The only height prior is the start
+Terrain height. The terrain is not known (Ding et al. 2022, sec. IV-C), so there is no measurement
+of a stance sole's height: a foot's height is set by the leg kinematics while it swings and while
+it settles after its touchdown (`touchdown_settle_time`: it rolls flat and sinks in), and from then
+on held by its own filter state (the small stance process noise `stance_foot_std`); the base height
+follows from it. (Holding the foot from the first contact on made the height drift by 13 cm over
+the 8 m of the wave field; from the settled foot, 1.3 cm.) The only height prior is the start
 (`reset`): the standing feet's lowest heel or toe at z = 0. The vertical position is leg odometry,
 so its error grows with the distance walked as the horizontal one does; a prior tying every stance
 sole to a plane would pull the estimate off any terrain that is not that plane (on the 8 degree
@@ -138,7 +141,10 @@ class StateEstimator:
         q_proc[0:3] = cfg.position_process_std ** 2 * dt
         q_proc[3:6] = cfg.acceleration_std ** 2 * dt
         for i, side in enumerate(SIDES):
-            std = cfg.stance_foot_std if contact[side] else cfg.swing_foot_std
+            # A foot that has just touched down still settles (rolls flat, sinks in): it follows the
+            # kinematics freely until it has, else each step would hold it where it first touched.
+            settled = contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time
+            std = cfg.stance_foot_std if settled else cfg.swing_foot_std
             q_proc[6 + 3 * i:9 + 3 * i] = std ** 2 * dt
         self.P = a_mat @ self.P @ a_mat.T + np.diag(q_proc)
 
