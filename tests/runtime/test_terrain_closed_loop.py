@@ -45,9 +45,11 @@ def test_the_slope_estimated_at_touchdown_is_mostly_within_a_degree_on_the_8_deg
     assert np.abs(result.est_com[:, 2] - result.com[:, 2]).max() < 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="about one stance in 25 on the slope never lies flat: the swing foot lags "
-                                       "its landing pitch (the emulator's rotor discs, README) and the stance "
-                                       "rocks on its toe edge, 1.1 to 3.2 degrees off")
+# Observed: in a short swing (K near its maximum) the swing foot lags its landing pitch by up to 9
+# degrees (the TSC's pitch task does not hold it; the emulator's rotor discs on the light foot are
+# the suspect, not confirmed), lands toe first and that stance rocks on its toe edge, never flat.
+@pytest.mark.xfail(strict=True, reason="about one stance in 25 on the slope never lies flat on it: 1.1 to 3.2 "
+                                       "degrees off (the swing foot lags its landing pitch)")
 def test_every_slope_estimated_at_touchdown_is_within_a_degree_on_the_8_degree_slope(slope_walk):
     _, errors = slope_walk
     assert np.degrees(np.abs(errors)).max() < 1.0, np.degrees(errors)
