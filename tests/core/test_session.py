@@ -57,3 +57,18 @@ def test_recovers_from_the_papers_push(tmp_path):
     assert summary["survived"], summary
     assert summary["steps"] >= 1
     assert summary["final_speed_mps"] < 0.15
+
+
+def test_a_session_on_uneven_terrain_reports_the_slope_estimates_and_plots_them(tmp_path):
+    summary = run_session("wavefield", CONTROLLER, out_dir=tmp_path, duration=6.0, progress=None)
+    assert summary["survived"], summary
+    terrain = summary["terrain"]
+    assert terrain["touchdowns"] >= 15
+    assert terrain["slope_error_deg"]["rms"] < 0.5 and terrain["slope_error_deg"]["max"] < 1.0, terrain
+    assert 0.0 < terrain["largest_amplitude_crossed_m"] < 0.05  # on the amplitude ramp
+    assert (tmp_path / "terrain.png").stat().st_size > 0
+
+
+def test_a_flat_session_has_no_terrain_block(stand_dir):
+    assert "terrain" not in json.loads((stand_dir / "summary.json").read_text())
+    assert not (stand_dir / "terrain.png").exists()
