@@ -6,9 +6,20 @@
   position-velocity estimator: state [p_base, v_base, p_left_sole, p_right_sole] (12), the IMU
   acceleration (rotated into the world, gravity removed) as input, and per stance foot the leg
   kinematics as measurement: p_sole - p_base = R r(q) and 0 = v_base + omega x R r + R J(q) qd
-  (the sole point does not move while in stance), plus the sole's height on the terrain plane
-  z = 0. A swing foot's position gets a large process noise, so it follows the kinematics freely
-  and is caught again at touchdown.
+  (the sole point does not move while in stance). A swing foot's position gets a large process
+  noise, so it follows the kinematics freely and is caught again once it has settled after its
+  touchdown.
+
+Terrain height. The terrain is not known (Ding et al. 2022, sec. IV-C), so there is no measurement
+of a stance sole's height: a foot's height is set by the leg kinematics while it swings and while
+it settles after its touchdown (`touchdown_settle_time`: it rolls flat and sinks in), and from then
+on held by its own filter state (the small stance process noise `stance_foot_std`); the base height
+follows from it. (Holding the foot from the first contact on made the height drift by 13 cm over
+the 8 m of the wave field; from the settled foot, 1.3 cm.) The only height prior is the start
+(`reset`): the standing feet's lowest heel or toe at z = 0. The vertical position is leg odometry,
+so its error grows with the distance walked as the horizontal one does; a prior tying every stance
+sole to a plane would pull the estimate off any terrain that is not that plane (on the 8 degree
+slope, 14 cm per metre).
 
 Units SI; world frame x forward, y left, z up. The estimate is given in Pinocchio's convention
 (q, v; see `stepmpc.model`) and as whole-body CoM position and velocity.
@@ -35,7 +46,8 @@ class EstimatedState:
 
     q (25) and v (24) in Pinocchio's convention; `rotation` base -> world; `angular_velocity`
     of the torso in the world; `com`, `com_velocity` of the whole body; `sole` the sole point
-    {F} position of each foot from the kinematics of the estimated base."""
+    {F} position of each foot from the kinematics of the estimated base, `sole_velocity` its
+    velocity (m/s, world) and `sole_rotation` its orientation (sole -> world)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -45,6 +57,7 @@ class EstimatedState:
     com_velocity: np.ndarray
     sole: dict[str, np.ndarray]
     sole_rotation: dict[str, np.ndarray]
+    sole_velocity: dict[str, np.ndarray]
 
 
 def quat_to_rotation(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -71,8 +84,8 @@ class StateEstimator:
         self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
 
     def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
-        """Sole points relative to the base, in base axes: position (m), velocity (m/s) due to the
-        joints, and orientation (rotation sole -> base)."""
+        """Sole points relative to the base, in base axes: position (m) and velocity (m/s) due to
+        the joints."""
         q = self.model.configuration(joints)
         v = np.concatenate([np.zeros(6), joint_velocity])
         model, data = self.model.model, self._data
@@ -82,7 +95,7 @@ class StateEstimator:
         for side in SIDES:
             fid = self.model.feet[side].sole
             vel = pin.getFrameVelocity(model, data, fid, _WORLD).linear
-            out[side] = (data.oMf[fid].translation.copy(), vel.copy(), data.oMf[fid].rotation.copy())
+            out[side] = (data.oMf[fid].translation.copy(), vel.copy())
         return out
 
     def reset(self, packet: SensorPacket) -> None:
@@ -128,17 +141,18 @@ class StateEstimator:
         q_proc[0:3] = cfg.position_process_std ** 2 * dt
         q_proc[3:6] = cfg.acceleration_std ** 2 * dt
         for i, side in enumerate(SIDES):
-            std = cfg.stance_foot_std if contact[side] else cfg.swing_foot_std
+            # A foot that has just touched down still settles (rolls flat, sinks in): it follows the
+            # kinematics freely until it has, else each step would hold it where it first touched.
+            settled = contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time
+            std = cfg.stance_foot_std if settled else cfg.swing_foot_std
             q_proc[6 + 3 * i:9 + 3 * i] = std ** 2 * dt
         self.P = a_mat @ self.P @ a_mat.T + np.diag(q_proc)
 
-        # Measure: leg kinematics of every foot (swing feet only loosely), stance soles on z = 0.
+        # Measure: leg kinematics of every foot (swing feet only loosely), stance-foot velocity.
         legs = self._leg_kinematics(joints, self.joint_velocity)
         rows, values, noise = [], [], []
-        foot = self.model.robot.foot
-        ends = np.array([[-foot.heel_length, 0.0, 0.0], [foot.toe_length, 0.0, 0.0]])  # in the sole frame
         for i, side in enumerate(SIDES):
-            rel, rel_vel, rel_rot = legs[side]
+            rel, rel_vel = legs[side]
             rel_w = rot @ rel
             cols = slice(6 + 3 * i, 9 + 3 * i)
             h = np.zeros((3, N_STATE))
@@ -148,19 +162,13 @@ class StateEstimator:
             values.append(rel_w)
             noise += [cfg.kinematics_std ** 2] * 3
             # A foot that has just touched down may still slide or settle: only a settled stance
-            # foot measures the base velocity and the terrain height.
+            # foot measures the base velocity.
             if contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time:
                 h = np.zeros((3, N_STATE))
                 h[:, 3:6] = -np.eye(3)
                 rows.append(h)
                 values.append(np.cross(omega, rel_w) + rot @ rel_vel)
                 noise += [cfg.velocity_std ** 2] * 3
-                # The lower of heel and toe rests on the terrain plane z = 0.
-                h = np.zeros((1, N_STATE))
-                h[0, cols.start + 2] = 1.0
-                rows.append(h)
-                values.append(np.array([-min((rot @ rel_rot @ ends.T)[2])]))
-                noise.append(cfg.foot_height_std ** 2)
         h = np.vstack(rows)
         z = np.concatenate(values)
         s = h @ self.P @ h.T + np.diag(noise)
@@ -179,5 +187,8 @@ class StateEstimator:
         pin.updateFramePlacements(model, data)
         sole = {side: data.oMf[self.model.feet[side].sole].translation.copy() for side in SIDES}
         sole_rotation = {side: data.oMf[self.model.feet[side].sole].rotation.copy() for side in SIDES}
+        sole_velocity = {side: pin.getFrameVelocity(model, data, self.model.feet[side].sole, _WORLD).linear.copy()
+                         for side in SIDES}
         return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com,
-                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation)
+                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation,
+                              sole_velocity=sole_velocity)

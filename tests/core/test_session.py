@@ -67,3 +67,18 @@ def test_recovers_from_the_papers_push(tmp_path):
     assert agf.k_min - 1e-9 <= k.min() and k.max() <= agf.k_max + 1e-9
     assert k.max() > 1.3  # the push was felt
     assert abs(k[time > time[-1] - 0.5] - 1.0).max() < 0.05
+
+
+def test_a_session_on_uneven_terrain_reports_the_slope_estimates_and_plots_them(tmp_path):
+    summary = run_session("wavefield", CONTROLLER, out_dir=tmp_path, duration=6.0, progress=None)
+    assert summary["survived"], summary
+    terrain = summary["terrain"]
+    assert terrain["touchdowns"] >= 15
+    assert terrain["slope_error_deg"]["rms"] < 0.5 and terrain["slope_error_deg"]["max"] < 1.0, terrain
+    assert 0.0 < terrain["largest_amplitude_crossed_m"] < 0.05  # on the amplitude ramp
+    assert (tmp_path / "terrain.png").stat().st_size > 0
+
+
+def test_a_flat_session_has_no_terrain_block(stand_dir):
+    assert "terrain" not in json.loads((stand_dir / "summary.json").read_text())
+    assert not (stand_dir / "terrain.png").exists()
