@@ -28,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     runtime.add_argument("--yaw-rate", type=float, default=0.0, metavar="RAD_PER_S",
                          help="with --forward: yaw rate, rad/s, positive counter-clockwise")
     runtime.add_argument("--log", metavar="PATH", default=None, help="runtime log (.npz; default: none)")
+    runtime.add_argument("--lmpc-thread", action="store_true",
+                         help="solve the LMPC on a worker thread beside the tick, as on the robot (for realtime "
+                         "hardware; default: inside the tick, deterministic)")
     runtime.set_defaults(func=run_runtime)
 
     bench = bench_subparsers(subparsers).add_parser(
@@ -57,7 +60,7 @@ def run_runtime(args) -> int:
     velocity = fixed_velocity(args)
     print(f"stepmpc runtime: controller {args.controller}, velocity "
           f"{'from the command key' if velocity is None else velocity}", flush=True)
-    stats = serve(config, args.controller, args.connect, velocity, args.log)
+    stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
     return 1 if stats.disarmed_unhealthy else 0

@@ -3,9 +3,12 @@
 Each hardware tick it estimates the state from the sensor packet (`estimator`), advances the gait
 (`gait`, with the adaptive frequency of `agf`), plans the swing foot's step (`stepping`: capture
 point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
-references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O, no threads,
-no clock in the logic: time is the packets' hardware time (the wall clock only times the QPs for
-`counters`). Units SI; world frame x forward, y left, z up.
+references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O and no clock
+in the logic: time is the packets' hardware time (the wall clock only times the QPs for
+`counters`). With `lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the
+robot, and its plan is adopted when it arrives: for realtime runs; without it (the default) the
+LMPC solves inside the tick and a run is a deterministic function of its packets. Units SI; world
+frame x forward, y left, z up.
 
 Terrain. The controller is not given the terrain: `terrain.TerrainEstimator` takes the tangent
 plane under each new stance foot once it has settled (Ding et al. 2022, sec. IV-C), and that plane
@@ -37,6 +40,7 @@ from stepmpc.model import GRAVITY, SIDES, RobotModel
 from .agf import AdaptiveGaitFrequency
 from .estimator import EstimatedState, StateEstimator
 from .gait import STAND, WALK, GaitPhase, GaitScheduler
+from .lmpc_worker import PlanWorker
 from .planner import LmpcPlanner, PlanSample, nominal_steps
 from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
 from .swing import swing_target, yaw_rotation
@@ -66,7 +70,7 @@ class Controller:
     """The walking controller. `config` needs the robot, tsc, estimator and gait sections;
     `strategy` is one of STRATEGIES."""
 
-    def __init__(self, config: Config, strategy: str = "cp-bounded"):
+    def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         self.strategy = strategy
@@ -88,6 +92,7 @@ class Controller:
         self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
         self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length)
                         if strategy == "lmpc" else None)
+        self._worker = PlanWorker(self.planner.solver) if lmpc_thread and self.planner is not None else None
         self._planned_stance: str | None = None  # the stance foot of the current plan
         self._last_plan_time = -np.inf
         self.k = 1.0
@@ -105,6 +110,11 @@ class Controller:
         self.step_target: np.ndarray | None = None
         self.swing_target: FootTarget | None = None  # the swing foot's target of the last walking tick
         self.state: EstimatedState | None = None
+
+    def close(self) -> None:
+        """Stop the LMPC worker thread, if any."""
+        if self._worker is not None:
+            self._worker.close()
 
     # ----------------------------------------------------------------- packets
     def _acceptable(self, sensor: SensorPacket) -> bool:
@@ -343,10 +353,17 @@ class Controller:
 
     def _lmpc(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> PlanSample | None:
         """Re-plan every lmpc_period and at every touchdown; the plan's sample now (None: no plan
-        for this stance yet, the capture-point step stands in)."""
+        for this stance yet, the capture-point step stands in). With the worker thread, a plan
+        is adopted when its solve finishes, as the plan from its state's time."""
         now = self._last_time
+        if self._worker is not None:
+            finished = self._worker.poll()
+            if finished is not None:
+                if finished.error is not None:
+                    raise finished.error  # bad parameters: a bug, as in the synchronous solve
+                self._adopt(finished.solution, finished.params, *finished.tag, finished.solve_us)
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
-        if due or self._planned_stance != phase.stance:
+        if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
             planner = self.planner
             ts = planner.cfg.nominal_ts / self.k
             velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as _plan_step
@@ -359,14 +376,22 @@ class Controller:
                 nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
                               self.step_width, self.terrain.plane),
                 [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
-            start = time.perf_counter_ns()
-            solution = planner.solve(params, now)
-            self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
             self._last_plan_time = now
-            if solution.status.usable:
-                self._planned_stance = phase.stance
+            if self._worker is not None:
+                self._worker.submit(params, (now, phase.stance))
             else:
-                self.counters.lmpc_failures += 1
+                start = time.perf_counter_ns()
+                solution = planner.solver.solve(params)
+                self._adopt(solution, params, now, phase.stance, (time.perf_counter_ns() - start) * 1e-3)
         if self._planned_stance != phase.stance:
             return None
         return self.planner.sample(now)
+
+    def _adopt(self, solution, params, state_time: float, stance: str, solve_us: float) -> None:
+        """Count a finished LMPC solve; a usable one becomes the plan for `stance` from `state_time` (s)."""
+        self.counters.lmpc_solve_us.append(solve_us)
+        self.planner.adopt(solution, params, state_time)
+        if solution.status.usable:
+            self._planned_stance = stance
+        else:
+            self.counters.lmpc_failures += 1

@@ -46,9 +46,9 @@ class RuntimeNode:
 
     def __init__(self, config, strategy: str, connect: list[str] | None = None,
                  velocity: VelocityCommand | None = None, idle_timeout: float = 3.0,
-                 max_consecutive_failures: int = 50):
+                 max_consecutive_failures: int = 50, lmpc_thread: bool = False):
         self.config = config
-        self.controller = Controller(config, strategy)
+        self.controller = Controller(config, strategy, lmpc_thread)
         self.client = HardwareClient(config.hardware.link, connect)
         self.fixed_velocity = velocity
         self.idle_timeout = idle_timeout
@@ -142,6 +142,7 @@ class RuntimeNode:
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 
     def close(self) -> None:
+        self.controller.close()
         self.client.close()
 
 
@@ -159,9 +160,10 @@ def terrain_arrays(history) -> dict[str, np.ndarray]:
             "terrain/slope": np.array([h.slope for h in history], dtype=float)}
 
 
-def serve(config, strategy: str, connect=None, velocity=None, log_path=None) -> RuntimeStats:
-    """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`."""
-    node = RuntimeNode(config, strategy, connect, velocity)
+def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False) -> RuntimeStats:
+    """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`;
+    `lmpc_thread`: the LMPC on a worker thread (see `Controller`)."""
+    node = RuntimeNode(config, strategy, connect, velocity, lmpc_thread=lmpc_thread)
     previous = {sig: signal.signal(sig, node.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = node.run()

@@ -107,7 +107,11 @@ class LmpcPlanner:
 
     def solve(self, params: LmpcParameters, now: float) -> LmpcSolution:
         """Solve; a usable solution becomes the plan from time `now` (s)."""
-        solution = self.solver.solve(params)
+        return self.adopt(self.solver.solve(params), params, now)
+
+    def adopt(self, solution: LmpcSolution, params: LmpcParameters, now: float) -> LmpcSolution:
+        """Make a usable `solution` of `params` the plan from time `now` (s): the time of the state
+        it started from, also when it arrives later (`lmpc_worker`)."""
         if solution.status.usable:
             self.plan, self.plan_time, self.plan_ts = solution, now, params.ts
             self.plan_stance = params.x_t[12:15].copy()

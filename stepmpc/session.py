@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="config/scenarios/NAME.toml or a path (default: default)")
     session.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
     session.add_argument("--gui", action="store_true", help="open the emulator's PyBullet window")
-    session.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
+    session.add_argument("--realtime", action="store_true", help="pace by the wall clock, the LMPC on a worker thread (default: lockstep)")
     session.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
     session.add_argument("--duration", type=float, default=None, metavar="S",
                          help="seconds to run (default: the scenario's)")
@@ -144,6 +144,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     if duration is not None:
         sim_args += ["--duration", str(duration)]
     runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz")]
+    runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick
     start = time.perf_counter()
     with open(out / "sim.out", "w") as sim_out, open(out / "runtime.out", "w") as runtime_out:
         sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT)

@@ -48,14 +48,14 @@ def _yaw(quat_xyzw) -> float:
 
 
 def run(config, scenario: str, seconds: float, strategy: str = "cp-bounded",
-        command: Callable[[float], VelocityCommand] | None = None, seed: int = 0) -> Run:
+        command: Callable[[float], VelocityCommand] | None = None, seed: int = 0, lmpc_thread: bool = False) -> Run:
     """Run `seconds` of `scenario` in lockstep; `command(t)` overrides the scenario's velocity;
-    `seed` seeds the emulator's noise sources."""
+    `seed` seeds the emulator's noise sources; `lmpc_thread` as `Controller`'s."""
     emulator = Emulator(config, scenario, seed=seed)
+    controller = Controller(config, strategy, lmpc_thread)
     try:
         packet = emulator.reset()
         emulator.arm()
-        controller = Controller(config, strategy)
         rows = []
         for _ in range(int(round(seconds * config.hardware.tick_rate))):
             cmd = emulator.velocity_command() if command is None else command(emulator.time)
@@ -69,4 +69,5 @@ def run(config, scenario: str, seconds: float, strategy: str = "cp-bounded",
         return Run(time=data[:, 0], base=data[:, 1:4], yaw=data[:, 4], com=data[:, 5:8], com_velocity=data[:, 8:11],
                    est_com=data[:, 11:14], est_com_velocity=data[:, 14:17], fall=emulator.fall, controller=controller)
     finally:
+        controller.close()
         emulator.close()

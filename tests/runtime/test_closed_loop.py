@@ -91,6 +91,17 @@ def test_lmpc_walks_forward_at_the_commanded_half_metre_per_second(config):
     assert counters.lmpc_failures < 0.02 * len(counters.lmpc_solve_us)
 
 
+def test_lmpc_walks_with_its_plans_solved_beside_the_tick(config):
+    # As in realtime sessions (and on the robot): each plan is adopted when its worker-thread solve
+    # finishes, a wall-clock-dependent number of ticks after its state.
+    result = run(config, "walk", 6.0, strategy="lmpc", lmpc_thread=True)
+    assert result.fall is None, result.fall
+    velocity = result.mean_velocity(3.0, 6.0)
+    assert abs(velocity[0] - 0.5) < 0.05, velocity
+    counters = result.controller.counters
+    assert len(counters.lmpc_solve_us) > 200 and counters.lmpc_failures < 0.02 * len(counters.lmpc_solve_us)
+
+
 def test_lmpc_walks_sideways(config):
     result = run(config, "stand", 6.0, strategy="lmpc", command=after(0.5, lateral=0.2))
     assert result.fall is None, result.fall

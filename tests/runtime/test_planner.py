@@ -1,9 +1,12 @@
 """The LMPC planner's problem from the controller's quantities, its plan sampled for the TSC."""
 
+import time
+
 import numpy as np
 import pytest
 
 from stepmpc.model import GRAVITY
+from stepmpc.runtime.lmpc_worker import PlanWorker
 from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
 from stepmpc.runtime.stepping import capture_point_step
 from stepmpc.runtime.terrain import FLAT, TerrainPlane
@@ -123,3 +126,34 @@ def test_a_forward_velocity_error_moves_the_step_ahead_of_the_com(planner, robot
     assert solution.step1[0] > com_at_touchdown + 0.05 > 0.05
     slower, _ = single_stance(planner, robot_model, velocity - 0.2)
     assert solution.step1[0] > slower.step1[0] + 0.05
+
+
+def _wait_for(worker):
+    for _ in range(10_000):
+        finished = worker.poll()
+        if finished is not None:
+            return finished
+        time.sleep(0.001)
+    raise AssertionError("the LMPC worker did not finish within 10 s")
+
+
+def test_the_worker_thread_solves_the_plan_the_tick_would(planner, robot_model):
+    params = problem(planner, robot_model)
+    inline = planner.solver.solve(params)
+    worker = PlanWorker(planner.solver)
+    try:
+        assert worker.idle and worker.poll() is None
+        assert worker.submit(params, tag=(1.0, "right"))
+        assert not worker.submit(params, tag="second")  # one solve at a time, the first kept
+        finished = _wait_for(worker)
+        assert worker.poll() is None and worker.idle  # handed back once
+        assert finished.tag == (1.0, "right") and finished.error is None and finished.solve_us > 0
+        np.testing.assert_allclose(finished.solution.x, inline.x, atol=1e-4)
+        np.testing.assert_allclose(finished.solution.step1, inline.step1, atol=1e-4)
+        # A bad problem is handed back as its error, not lost in the thread.
+        params.x_t[0] = np.nan
+        assert worker.submit(params, tag=None)
+        assert isinstance(_wait_for(worker).error, ValueError)
+    finally:
+        worker.close()
+    assert not worker.submit(problem(planner, robot_model), tag=None)  # closed
