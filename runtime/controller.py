@@ -186,10 +186,13 @@ class Controller:
         else:
             swing = gait.phase().swing
             # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
-            # capture point inside the support of both feet (with the landing foot down).
+            # capture point inside the support of both feet (with the landing foot down); and the
+            # feet side by side, as a standing start has them: standing keeps the feet where they
+            # landed, and a push from a staggered stance was lost (steps in place until then).
             want_stop = (not self._walk_requested(command)
                          and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
-                         and self._capture_outside_feet(state) is None)
+                         and self._capture_outside_feet(state) is None
+                         and self._stagger(state) <= self.gait_cfg.stop_stagger)
             if gait.advance(dt, k, float(state.sole[swing][2]), want_stop):
                 self.counters.touchdowns += 1
                 self._trim_velocity(state, command)
@@ -200,6 +203,10 @@ class Controller:
         if gait.mode == STAND and self.stand_com is None:
             self.stand_com = self._standing_com(state)
         return gait.phase()
+
+    def _stagger(self, state: EstimatedState) -> float:
+        """How far one sole stands ahead of the other along the heading (m)."""
+        return abs(float((heading_matrix(self.yaw_ref).T @ (state.sole["left"][:2] - state.sole["right"][:2]))[0]))
 
     def _trim_velocity(self, state: EstimatedState, command: VelocityCommand) -> None:
         """At a touchdown: the mean CoM velocity over the stride just ended (two steps, so that the

@@ -52,6 +52,8 @@ class GaitConfig:
     walk_speed_threshold: float = field(metadata=check(gt=0.0, unit="m/s", doc="a command this large starts walking"))
     capture_margin: float = field(metadata=check(ge=0.0, unit="m", doc="capture point this far outside the feet starts stepping"))
     rest_speed: float = field(metadata=check(gt=0.0, unit="m/s", doc="CoM speed under which walking may stop"))
+    stop_stagger: float = field(metadata=check(gt=0.0, le=0.2, unit="m",
+                                               doc="walking stops only with the feet at most this far apart fore-aft"))
     velocity_trim_gain: float = field(metadata=check(ge=0.0, le=1.0,
                                                      doc="per step, share of the velocity error added to the stride command"))
     velocity_trim_max: float = field(metadata=check(ge=0.0, le=1.0, unit="m/s"))
