@@ -8,6 +8,7 @@ from typing import Callable
 
 import numpy as np
 
+from stepmpc.config.scenario import Scenario
 from stepmpc.messages import VelocityCommand
 from stepmpc.runtime.controller import Controller
 from stepmpc.sim.emulator import Emulator
@@ -47,10 +48,10 @@ def _yaw(quat_xyzw) -> float:
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
-def run(config, scenario: str, seconds: float, strategy: str = "cp-bounded",
+def run(config, scenario: Scenario | str, seconds: float, strategy: str = "cp-bounded",
         command: Callable[[float], VelocityCommand] | None = None, seed: int = 0) -> Run:
-    """Run `seconds` of `scenario` in lockstep; `command(t)` overrides the scenario's velocity;
-    `seed` seeds the emulator's noise sources."""
+    """Run `seconds` of `scenario` (a name or a `Scenario`) in lockstep; `command(t)` overrides the
+    scenario's velocity; `seed` seeds the emulator's noise sources."""
     emulator = Emulator(config, scenario, seed=seed)
     try:
         packet = emulator.reset()

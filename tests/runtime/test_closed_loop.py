@@ -1,9 +1,12 @@
 """The issue's acceptance criteria, shortened, in lockstep against the emulator (sensor noise and
 latency as configured): standing, walking forward, sideways and turning."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from stepmpc.config.scenario import load_scenario
 from stepmpc.messages import VelocityCommand
 
 from runtime_closed_loop import run
@@ -113,3 +116,18 @@ def test_lmpc_recovers_from_the_papers_push_by_stepping(config):
     assert result.base[:, 0].max() > 0.3
     assert result.controller.gait.mode == "stand"
     assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02
+
+
+def test_lmpc_recovers_from_the_papers_push_after_walking_to_a_stop(config):
+    """The standing push again, after a short walk (0.5 m/s for 0.6 s) and a stop: walking must
+    come to stand in the stance a standing start has. It stopped at the first touchdown at rest,
+    the feet 0.10 m staggered, and this push was lost (fell at 5.7 s)."""
+    scenario = load_scenario("push")
+    scenario = dataclasses.replace(scenario, pushes=(dataclasses.replace(scenario.pushes[0], start=4.1),))
+    walk = lambda t: VelocityCommand(forward=0.5) if 1.0 <= t < 1.6 else VelocityCommand()  # noqa: E731
+    result = run(config, scenario, 6.5, strategy="lmpc", command=walk)
+    assert result.fall is None, result.fall
+    assert np.ptp(result.base[result.window(3.5, 4.1), 0]) < 0.01  # it stood still before the push
+    assert result.base[:, 0].max() > result.base[result.window(3.5, 4.1), 0].max() + 0.3  # pushed beyond its feet
+    assert result.com[:, 2].max() < 0.68  # stepped, no hop (0.74 m when it fell)
+    assert result.controller.gait.mode == "stand"
