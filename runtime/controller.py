@@ -226,6 +226,9 @@ class Controller:
     def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
         self._touchdowns = []
         self.velocity_trim[:] = 0.0
+        if self.planner is not None:  # a new walking sequence: linearise about the weight, not the last plan's end
+            self.planner.reset()
+            self._planned_stance = None
         self.gait.start_walking(side, k, reactive)
         self.lift_off = state.sole[side].copy()
         self.shift_side = None
