@@ -93,6 +93,7 @@ class Controller:
         self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length)
                         if strategy == "lmpc" else None)
         self._worker = PlanWorker(self.planner.solver) if lmpc_thread and self.planner is not None else None
+        self._walk_sequence = 0  # counts walking sequences: a plan solved for an ended one is dropped
         self._planned_stance: str | None = None  # the stance foot of the current plan
         self._last_plan_time = -np.inf
         self.k = 1.0
@@ -207,10 +208,13 @@ class Controller:
         else:
             swing = gait.phase().swing
             # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
-            # capture point inside the support of both feet (with the landing foot down).
+            # capture point inside the support of both feet (with the landing foot down); and the
+            # feet side by side, as a standing start has them: standing keeps the feet where they
+            # landed, and a push from a staggered stance was lost (steps in place until then).
             want_stop = (not self._walk_requested(command)
                          and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
-                         and self._capture_outside_feet(state) is None)
+                         and self._capture_outside_feet(state) is None
+                         and self._stagger(state) <= self.gait_cfg.stop_stagger)
             height = self._height_above_terrain(state.sole[swing])
             if gait.advance(dt, k, height, want_stop, self._blocked(swing, state)):
                 self.counters.touchdowns += 1
@@ -222,6 +226,10 @@ class Controller:
         if gait.mode == STAND and self.stand_com is None:
             self.stand_com = self._standing_com(state)
         return gait.phase()
+
+    def _stagger(self, state: EstimatedState) -> float:
+        """How far one sole stands ahead of the other along the heading (m)."""
+        return abs(float((heading_matrix(self.yaw_ref).T @ (state.sole["left"][:2] - state.sole["right"][:2]))[0]))
 
     def _blocked(self, swing: str, state: EstimatedState) -> bool:
         """Whether the swing foot is held up: more than touchdown_height above last tick's swing
@@ -262,6 +270,10 @@ class Controller:
     def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
         self._touchdowns = []
         self.velocity_trim[:] = 0.0
+        if self.planner is not None:  # a new walking sequence: linearise about the weight, not the last plan's end
+            self.planner.reset()
+            self._planned_stance = None
+            self._walk_sequence += 1
         self.gait.start_walking(side, k, reactive)
         self.lift_off = state.sole[side].copy()
         self.shift_side = None
@@ -361,7 +373,11 @@ class Controller:
             if finished is not None:
                 if finished.error is not None:
                     raise finished.error  # bad parameters: a bug, as in the synchronous solve
-                self._adopt(finished.solution, finished.params, *finished.tag, finished.solve_us)
+                state_time, stance, sequence = finished.tag
+                if sequence == self._walk_sequence:
+                    self._adopt(finished.solution, finished.params, state_time, stance, finished.solve_us)
+                else:  # solved for a walking sequence that has ended: not a plan for this one
+                    self.counters.lmpc_solve_us.append(finished.solve_us)
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
         if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
             planner = self.planner
@@ -378,10 +394,10 @@ class Controller:
                 [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
             self._last_plan_time = now
             if self._worker is not None:
-                self._worker.submit(params, (now, phase.stance))
+                self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())
             else:
                 start = time.perf_counter_ns()
-                solution = planner.solver.solve(params)
+                solution = planner.solver.solve(params, planner.take_cold_start())
                 self._adopt(solution, params, now, phase.stance, (time.perf_counter_ns() - start) * 1e-3)
         if self._planned_stance != phase.stance:
             return None

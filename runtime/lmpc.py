@@ -177,9 +177,12 @@ class LmpcSolver:
         """Forget the warm start (cold-start the next solve)."""
         self._lib.stepmpc_lmpc_init(self._ws_ptr)
 
-    def solve(self, params: LmpcParameters) -> LmpcSolution:
-        """Fill and solve the QP for `params`; ValueError naming the parameter if it is bad."""
+    def solve(self, params: LmpcParameters, cold_start: bool = False) -> LmpcSolution:
+        """Fill and solve the QP for `params` (after forgetting the warm start if `cold_start`);
+        ValueError naming the parameter if it is bad."""
         params.pack(self.horizon, out=self._p)
+        if cold_start:
+            self.reset()
         return self._run()
 
     def solve_vector(self, p: np.ndarray) -> LmpcSolution:

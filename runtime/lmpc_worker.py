@@ -39,7 +39,7 @@ class PlanWorker:
         self._solver = solver
         self._lock = threading.Lock()
         self._wake = threading.Event()
-        self._request: tuple[LmpcParameters, Any] | None = None
+        self._request: tuple[LmpcParameters, Any, bool] | None = None
         self._finished: FinishedSolve | None = None
         self._closed = False
         self._thread = threading.Thread(target=self._serve, name="stepmpc-lmpc", daemon=True)
@@ -51,12 +51,13 @@ class PlanWorker:
         with self._lock:
             return self._request is None and self._finished is None
 
-    def submit(self, params: LmpcParameters, tag: Any) -> bool:
-        """Start solving `params` if idle; False (and nothing done) otherwise."""
+    def submit(self, params: LmpcParameters, tag: Any, cold_start: bool = False) -> bool:
+        """Start solving `params` (cold: see `LmpcSolver.solve`) if idle; False (and nothing
+        done) otherwise."""
         with self._lock:
             if self._closed or self._request is not None or self._finished is not None:
                 return False
-            self._request = (params, tag)
+            self._request = (params, tag, cold_start)
         self._wake.set()
         return True
 
@@ -83,11 +84,11 @@ class PlanWorker:
                 request = self._request
             if request is None:
                 continue
-            params, tag = request
+            params, tag, cold_start = request
             start = time.perf_counter_ns()
             solution, error = None, None
             try:
-                solution = self._solver.solve(params)
+                solution = self._solver.solve(params, cold_start)
             except Exception as exc:  # handed to the controller's thread, which counts it
                 error = exc
             finished = FinishedSolve(params, tag, solution, error, (time.perf_counter_ns() - start) * 1e-3)

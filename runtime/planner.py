@@ -79,11 +79,17 @@ class LmpcPlanner:
         self.plan_time = 0.0
         self.plan_ts = cfg.nominal_ts
         self.plan_stance = np.zeros(3)
+        self.cold_start = False  # the solver starts cold anyway
 
     def reset(self) -> None:
-        """Forget the plan (a new walking sequence begins)."""
+        """Forget the plan (a new walking sequence begins); the next solve starts cold."""
         self.plan = None
-        self.solver.reset()
+        self.cold_start = True
+
+    def take_cold_start(self) -> bool:
+        """Whether the next solve must start cold (once per reset)."""
+        cold, self.cold_start = self.cold_start, False
+        return cold
 
     def parameters(self, com, com_velocity, rotation, angular_velocity, stance, wrench, eta, ts: float,
                    height: float, plane: TerrainPlane, yaw_ref: float, yaw_rate: float, nominal_steps,
@@ -107,7 +113,7 @@ class LmpcPlanner:
 
     def solve(self, params: LmpcParameters, now: float) -> LmpcSolution:
         """Solve; a usable solution becomes the plan from time `now` (s)."""
-        return self.adopt(self.solver.solve(params), params, now)
+        return self.adopt(self.solver.solve(params, self.take_cold_start()), params, now)
 
     def adopt(self, solution: LmpcSolution, params: LmpcParameters, now: float) -> LmpcSolution:
         """Make a usable `solution` of `params` the plan from time `now` (s): the time of the state
