@@ -82,20 +82,46 @@ class StateEstimator:
         self.joint_velocity = np.zeros(model.n_joints)
         self.initialised = False
         self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
+        self._soles = [model.feet[side].sole for side in SIDES]
+        self._leg_v = np.zeros(model.nv)  # v of the leg kinematics: base at rest, joints filled per tick
+        self._identity = np.eye(N_STATE)
+        self._gravity = np.array([0.0, 0.0, GRAVITY])
+        self._measurement: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _measurement_model(self, velocity_feet: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """H and the measurement noise variances (m^2, (m/s)^2) for the feet that measure the base
+        velocity: per foot (SIDES order) the position row block p_sole - p_base, then, for a
+        settled stance foot, the velocity block -v_base. Four patterns, built once each."""
+        if velocity_feet not in self._measurement:
+            cfg = self.cfg
+            rows, noise = [], []
+            for i, measures_velocity in enumerate(velocity_feet):
+                h = np.zeros((3, N_STATE))
+                h[:, 6 + 3 * i:9 + 3 * i] = np.eye(3)
+                h[:, 0:3] = -np.eye(3)
+                rows.append(h)
+                noise += [cfg.kinematics_std ** 2] * 3
+                if measures_velocity:
+                    h = np.zeros((3, N_STATE))
+                    h[:, 3:6] = -np.eye(3)
+                    rows.append(h)
+                    noise += [cfg.velocity_std ** 2] * 3
+            self._measurement[velocity_feet] = (np.vstack(rows), np.diag(noise))
+        return self._measurement[velocity_feet]
 
     def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
         """Sole points relative to the base, in base axes: position (m) and velocity (m/s) due to
         the joints."""
         q = self.model.configuration(joints)
-        v = np.concatenate([np.zeros(6), joint_velocity])
+        v = self._leg_v
+        v[6:] = joint_velocity
         model, data = self.model.model, self._data
         pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacements(model, data)
         out = {}
-        for side in SIDES:
-            fid = self.model.feet[side].sole
-            vel = pin.getFrameVelocity(model, data, fid, _WORLD).linear
-            out[side] = (data.oMf[fid].translation.copy(), vel.copy())
+        for side, fid in zip(SIDES, self._soles):
+            # Only the two sole frames are read: update those, not every frame of the model.
+            position = pin.updateFramePlacement(model, data, fid).translation.copy()
+            out[side] = (position, pin.getFrameVelocity(model, data, fid, _WORLD).linear.copy())
         return out
 
     def reset(self, packet: SensorPacket) -> None:
@@ -129,53 +155,46 @@ class StateEstimator:
         self.joint_velocity += alpha * (np.asarray(packet.joint_velocity) - self.joint_velocity)
         joints = np.asarray(packet.joint_position, float)
 
-        # Predict: constant-acceleration model with the IMU's specific force as input.
-        acc = rot @ np.asarray(packet.imu_linear_acceleration, float) - np.array([0.0, 0.0, GRAVITY])
-        a_mat = np.eye(N_STATE)
-        a_mat[0:3, 3:6] = dt * np.eye(3)
-        b = np.zeros(N_STATE)
-        b[0:3] = 0.5 * dt * dt * acc
-        b[3:6] = dt * acc
-        self.x = a_mat @ self.x + b
-        q_proc = np.zeros(N_STATE)
-        q_proc[0:3] = cfg.position_process_std ** 2 * dt
-        q_proc[3:6] = cfg.acceleration_std ** 2 * dt
-        for i, side in enumerate(SIDES):
+        # Predict: constant-acceleration model with the IMU's specific force as input,
+        # x <- A x + b with A = [[I, dt I], [0, I]] on the base block, identity on the feet.
+        # A is applied in place (only the base-position rows and columns change): the same
+        # products as A x and A P A^T, without building A.
+        acc = rot @ np.asarray(packet.imu_linear_acceleration, float) - self._gravity
+        x, p = self.x, self.P
+        x[0:3] += dt * x[3:6]
+        x[0:3] += 0.5 * dt * dt * acc
+        x[3:6] += dt * acc
+        p[0:3, :] += dt * p[3:6, :]
+        p[:, 0:3] += dt * p[:, 3:6]
+        diag = np.einsum("ii->i", p)  # a view of P's diagonal: add the process noise in place
+        diag[0:3] += cfg.position_process_std ** 2 * dt
+        diag[3:6] += cfg.acceleration_std ** 2 * dt
+        settled = [contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time for side in SIDES]
+        for i, foot_settled in enumerate(settled):
             # A foot that has just touched down still settles (rolls flat, sinks in): it follows the
             # kinematics freely until it has, else each step would hold it where it first touched.
-            settled = contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time
-            std = cfg.stance_foot_std if settled else cfg.swing_foot_std
-            q_proc[6 + 3 * i:9 + 3 * i] = std ** 2 * dt
-        self.P = a_mat @ self.P @ a_mat.T + np.diag(q_proc)
+            std = cfg.stance_foot_std if foot_settled else cfg.swing_foot_std
+            diag[6 + 3 * i:9 + 3 * i] += std ** 2 * dt
 
         # Measure: leg kinematics of every foot (swing feet only loosely), stance-foot velocity.
+        # A foot that has just touched down may still slide or settle: only a settled stance
+        # foot measures the base velocity.
         legs = self._leg_kinematics(joints, self.joint_velocity)
-        rows, values, noise = [], [], []
-        for i, side in enumerate(SIDES):
+        h, noise = self._measurement_model(tuple(settled))
+        values = []
+        for side, foot_settled in zip(SIDES, settled):
             rel, rel_vel = legs[side]
             rel_w = rot @ rel
-            cols = slice(6 + 3 * i, 9 + 3 * i)
-            h = np.zeros((3, N_STATE))
-            h[:, cols] = np.eye(3)
-            h[:, 0:3] = -np.eye(3)
-            rows.append(h)
             values.append(rel_w)
-            noise += [cfg.kinematics_std ** 2] * 3
-            # A foot that has just touched down may still slide or settle: only a settled stance
-            # foot measures the base velocity.
-            if contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time:
-                h = np.zeros((3, N_STATE))
-                h[:, 3:6] = -np.eye(3)
-                rows.append(h)
-                values.append(np.cross(omega, rel_w) + rot @ rel_vel)
-                noise += [cfg.velocity_std ** 2] * 3
-        h = np.vstack(rows)
+            if foot_settled:
+                values.append(_cross(omega, rel_w) + rot @ rel_vel)
         z = np.concatenate(values)
-        s = h @ self.P @ h.T + np.diag(noise)
-        gain = np.linalg.solve(s, h @ self.P).T
-        self.x = self.x + gain @ (z - h @ self.x)
-        self.P = (np.eye(N_STATE) - gain @ h) @ self.P
-        self.P = 0.5 * (self.P + self.P.T)
+        hp = h @ p
+        s = hp @ h.T + noise
+        gain = np.linalg.solve(s, hp).T
+        self.x = x + gain @ (z - h @ x)
+        p = (self._identity - gain @ h) @ p
+        self.P = 0.5 * (p + p.T)
         return self._state(rot, omega_body, omega, joints)
 
     def _state(self, rot: np.ndarray, omega_body: np.ndarray, omega: np.ndarray, joints: np.ndarray) -> EstimatedState:
@@ -184,11 +203,19 @@ class StateEstimator:
         v = np.concatenate([rot.T @ self.x[3:6], omega_body, self.joint_velocity])
         model, data = self.model.model, self._data
         com = pin.centerOfMass(model, data, q, v).copy()
-        pin.updateFramePlacements(model, data)
-        sole = {side: data.oMf[self.model.feet[side].sole].translation.copy() for side in SIDES}
-        sole_rotation = {side: data.oMf[self.model.feet[side].sole].rotation.copy() for side in SIDES}
-        sole_velocity = {side: pin.getFrameVelocity(model, data, self.model.feet[side].sole, _WORLD).linear.copy()
-                         for side in SIDES}
+        sole, sole_rotation, sole_velocity = {}, {}, {}
+        for side, fid in zip(SIDES, self._soles):
+            placement = pin.updateFramePlacement(model, data, fid)
+            sole[side] = placement.translation.copy()
+            sole_rotation[side] = placement.rotation.copy()
+            sole_velocity[side] = pin.getFrameVelocity(model, data, fid, _WORLD).linear.copy()
         return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com,
                               com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation,
                               sole_velocity=sole_velocity)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors: np.cross's products and differences, without its overhead."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

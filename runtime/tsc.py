@@ -169,9 +169,27 @@ class TaskSpaceController:
         cols, rows = np.tril_indices(self.n)
         self._p_rows, self._p_cols = rows, cols
         self._p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, self.n + 1))])
+        self._p_flat = rows * self.n + cols  # the upper triangle's entries in P's C-order ravel
         self._solver: osqp.OSQP | None = None
         self._data = model.model.createData()
         self._zero_v = np.zeros(self.nv)
+        self._soles = {side: model.feet[side].sole for side in SIDES}
+        # Buffers filled in place every tick. A is column-major, so that its ravel in OSQP's CSC
+        # order is a view; the entries no row ever writes (contact rows x wrench columns, cone
+        # rows x qdd and the other foot's wrench) stay the pattern's structural zeros. P's wrench
+        # block is the constant diagonal of the wrench weights; its qdd block is rebuilt per tick.
+        self._a = np.zeros((self.m, self.n), order="F")
+        self._lower = np.empty(self.m)
+        self._upper = np.empty(self.m)
+        self._p = np.zeros((self.n, self.n))
+        self._lin = np.zeros(self.n)
+        self._wrench_weights = np.repeat([cfg.force_weight, cfg.moment_weight], 3)
+        for side in SIDES:
+            cols = self.cols_wrench[side]
+            self._p[cols, cols] = np.diag(self._wrench_weights)
+        self._cone_bounds = {c: cone_bounds(c, cfg.contact.fz_min, cfg.contact.fz_max) for c in (False, True)}
+        self._contact_rows = list(CONTACT_ROWS)
+        self._torso_jac = np.zeros((3, self.nv))  # the torso task's Jacobian: R in columns 3:6, else 0
 
     def _kinematics(self, q: np.ndarray, v: np.ndarray) -> dict:
         """Everything the QP needs from Pinocchio, one pass: H, C, CoM Jacobian and drift, and per
@@ -179,21 +197,20 @@ class TaskSpaceController:
         model, data = self.model.model, self._data
         pin.computeAllTerms(model, data, q, v)  # H (with armature), C, joint Jacobians, CoM Jacobian
         pin.centerOfMass(model, data, q, v, self._zero_v)  # second-order kinematics with qdd = 0: drifts
-        pin.updateFramePlacements(model, data)
         feet = {}
-        for side in SIDES:
-            fid = self.model.feet[side].sole
+        for side, fid in self._soles.items():
+            pose = pin.updateFramePlacement(model, data, fid)  # only the soles' frames are read
             jac = pin.getFrameJacobian(model, data, fid, _WORLD)
             drift = pin.getFrameClassicalAcceleration(model, data, fid, _WORLD).vector
-            feet[side] = dict(jac=jac, drift=drift.copy(), twist=jac @ v, pose=data.oMf[fid])
+            feet[side] = dict(jac=jac, drift=drift.copy(), twist=jac @ v, pose=pose,
+                              to_foot=_rotation_block(pose.rotation))
         return dict(H=data.M, C=data.nle, Jcom=data.Jcom, com=data.com[0].copy(), vcom=data.vcom[0].copy(),
                     com_drift=data.acom[0].copy(), base_rotation=data.oMi[1].rotation.copy(), feet=feet)
 
     def _constraints(self, kin: dict, v: np.ndarray, contact: dict[str, bool]):
+        """A, l and u of the rows (see module docstring), filled into the buffers in place."""
         cfg = self.cfg.contact
-        a = np.zeros((self.m, self.n))
-        lower = np.empty(self.m)
-        upper = np.empty(self.m)
+        a, lower, upper = self._a, self._lower, self._upper
         H, C = kin["H"], kin["C"]
         a[self.rows_base, : self.nv] = H[:6]
         a[self.rows_torque, : self.nv] = H[6:]
@@ -202,10 +219,10 @@ class TaskSpaceController:
         upper[self.rows_torque] = self.tau_max - C[6:]
         for side in SIDES:
             foot = kin["feet"][side]
-            jac, cols = foot["jac"], self.cols_wrench[side]
+            jac, cols, block = foot["jac"], self.cols_wrench[side], foot["to_foot"]
             a[self.rows_base, cols] = -jac[:, :6].T
             a[self.rows_torque, cols] = -jac[:, 6:].T
-            to_foot = _rotation_block(foot["pose"].rotation)[list(CONTACT_ROWS)]
+            to_foot = block[self._contact_rows]
             rows = self.rows_contact[side]
             a[rows, : self.nv] = to_foot @ jac
             if contact[side]:
@@ -213,17 +230,18 @@ class TaskSpaceController:
             else:
                 lower[rows], upper[rows] = -np.inf, np.inf
             rows = self.rows_cone[side]
-            a[rows, cols] = self.cone @ _rotation_block(foot["pose"].rotation)
-            lower[rows], upper[rows] = cone_bounds(contact[side], cfg.fz_min, cfg.fz_max)
+            a[rows, cols] = self.cone @ block
+            lower[rows], upper[rows] = self._cone_bounds[contact[side]]
         return a, lower, upper
 
     def _cost(self, kin: dict, q: np.ndarray, v: np.ndarray, ref: TscReference):
         """P and q of the weighted least squares over the tasks (Wensing and Orin 2013)."""
         cfg = self.cfg
         nv = self.nv
-        p = np.zeros((self.n, self.n))
-        lin = np.zeros(self.n)
+        p, lin = self._p, self._lin
         pq = p[:nv, :nv]
+        pq[...] = 0.0  # the wrench block keeps its constant diagonal
+        lin[:] = 0.0
 
         def task(jac: np.ndarray, target: np.ndarray, weight: float) -> None:
             # weight |jac qdd - target|^2
@@ -240,7 +258,7 @@ class TaskSpaceController:
         omega = rot @ v[3:6]
         err = rot @ pin.log3(rot.T @ ref.torso_rotation)
         alpha = ref.torso_angular_acceleration + g.kp * err + g.kd * (ref.torso_angular_velocity - omega)
-        jac = np.zeros((3, nv))
+        jac = self._torso_jac
         jac[:, 3:6] = rot  # world angular acceleration of the base = R * d(omega_base)/dt
         task(jac, alpha, g.weight)
 
@@ -261,16 +279,14 @@ class TaskSpaceController:
 
         g = cfg.posture
         joint_acc = g.kp * (ref.joint_positions - q[7:]) - g.kd * v[6:]
-        pq[6:, 6:] += g.weight * np.eye(nv - 6)
+        diagonal = np.einsum("ii->i", pq)  # a view: the posture's and regulariser's weight * I
+        diagonal[6:] += g.weight
         lin[6:nv] -= g.weight * joint_acc
 
-        pq[...] += cfg.qdd_regularisation * np.eye(nv)
+        diagonal += cfg.qdd_regularisation
         for side in SIDES:
-            cols = self.cols_wrench[side]
-            weights = np.repeat([cfg.force_weight, cfg.moment_weight], 3)
-            p[cols, cols] += np.diag(weights)
-            reference = ref.wrench.get(side, np.zeros(WRENCH)) if ref.contact[side] else np.zeros(WRENCH)
-            lin[cols] -= weights * reference
+            if ref.contact[side] and side in ref.wrench:  # else the reference is zero: q stays 0
+                lin[self.cols_wrench[side]] -= self._wrench_weights * ref.wrench[side]
         return p, lin
 
     def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
@@ -283,7 +299,7 @@ class TaskSpaceController:
         a, lower, upper = self._constraints(kin, v, ref.contact)
         p, lin = self._cost(kin, q, v, ref)
         a_values = a.ravel(order="F")
-        p_values = p[self._p_rows, self._p_cols]
+        p_values = p.take(self._p_flat)
         if self._solver is None:
             self._solver = osqp.OSQP()
             s = self.cfg.solver
