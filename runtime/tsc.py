@@ -308,15 +308,24 @@ class TaskSpaceController:
                 q=lin, A=sp.csc_matrix((a_values, self._a_indices, self._a_indptr), shape=(self.m, self.n)),
                 l=lower, u=upper, verbose=False, warm_starting=True, polishing=False,
                 max_iter=s.max_iter, eps_abs=s.eps_abs, eps_rel=s.eps_rel, check_termination=10)
+            self._infinity = osqp.constant("OSQP_INFTY")
         else:
-            self._solver.update(q=lin, l=lower, u=upper, Px=p_values, Ax=a_values)
-        result = self._solver.solve(raise_error=False)
-        ok = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        z = result.x if ok else np.zeros(self.n)
+            # What osqp.OSQP.update does (bounds clipped at OSQP's infinity, then the vectors and
+            # matrices replaced), called on its extension solver directly: the wrapper's per-call
+            # Python work (constant look-ups, the derivative cache, which this TSC never uses,
+            # and in `solve` an info namespace) cost about a tenth of the whole tick.
+            self._solver._solver.update_data_vec(q=lin, l=np.maximum(lower, -self._infinity),
+                                                 u=np.minimum(upper, self._infinity))
+            self._solver._solver.update_data_mat(P_x=p_values, P_i=None, A_x=a_values, A_i=None)
+        solver = self._solver._solver
+        solver.solve()
+        info = solver.info
+        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        z = solver.solution.x if ok else np.zeros(self.n)
         qdd = z[: self.nv]
         wrench = {side: z[self.cols_wrench[side]].copy() for side in SIDES}
         tau = kin["H"][6:] @ qdd + kin["C"][6:]
         for side in SIDES:
             tau -= kin["feet"][side]["jac"][:, 6:].T @ wrench[side]
         return TscResult(tau=np.clip(tau, -self.tau_max, self.tau_max), qdd=qdd.copy(), wrench=wrench, ok=ok,
-                         status=result.info.status, iterations=int(result.info.iter))
+                         status=info.status, iterations=int(info.iter))
