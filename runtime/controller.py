@@ -124,11 +124,13 @@ class Controller:
         arrays = (sensor.joint_position, sensor.joint_velocity, sensor.imu_quat_xyzw,
                   sensor.imu_angular_velocity, sensor.imu_linear_acceleration)
         sizes = (self.model.n_joints, self.model.n_joints, 4, 3, 3)
-        for value, size in zip(arrays, sizes):
-            value = np.asarray(value)
-            if value.shape != (size,) or not np.all(np.isfinite(value)):
-                return False
-        return bool(np.isfinite(sensor.hw_time)) and np.linalg.norm(sensor.imu_quat_xyzw) > 0.5
+        values = [np.asarray(value) for value in arrays]
+        if any(value.shape != (size,) for value, size in zip(values, sizes)):
+            return False
+        # One finiteness check over all the fields (and the time) rather than one per field.
+        if not np.isfinite(np.concatenate(values + [np.array([sensor.hw_time])])).all():
+            return False
+        return bool(np.linalg.norm(sensor.imu_quat_xyzw) > 0.5)
 
     def step(self, sensor: SensorPacket, command: VelocityCommand) -> JointCommand:
         """One control tick: the joint command answering `sensor` under velocity `command`."""
