@@ -78,7 +78,7 @@ class Controller:
         self.gait_cfg = config.gait
         self.tsc_cfg = config.tsc
         self.estimator = StateEstimator(self.model, config.estimator)
-        self.terrain = TerrainEstimator(config.estimator.terrain_settle_time)
+        self.terrain = TerrainEstimator(config.estimator.terrain_settle_time, config.estimator.terrain_max_slope)
         self.gait = GaitScheduler(config.gait)
         self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
         self.tsc = TaskSpaceController(self.model, config.tsc)

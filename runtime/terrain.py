@@ -77,12 +77,17 @@ def tangent_plane(sole_position: np.ndarray, sole_rotation: np.ndarray) -> Terra
 class TerrainEstimator:
     """Holds the plane under the latest stance foot. `update` once per tick with the feet in
     contact and the estimated sole poses; a foot that has been in contact for `settle_s` seconds
-    after a touchdown sets the plane once per stance."""
+    after a touchdown sets the plane once per stance, unless the plane is steeper than
+    `max_slope` (rad): that foot is not lying flat, and the previous plane stays."""
 
-    def __init__(self, settle_s: float = 0.03):
+    def __init__(self, settle_s: float = 0.03, max_slope: float = 0.5):
         if not settle_s >= 0.0:
             raise ValueError(f"settle_s must be >= 0 s (got {settle_s})")
+        if not 0.0 < max_slope < np.pi / 2:
+            raise ValueError(f"max_slope must be in (0, pi/2) rad (got {max_slope})")
         self.settle_s = settle_s
+        self.min_normal_z = float(np.cos(max_slope))
+        self.rejected = 0  # estimates steeper than max_slope (rad), not used
         self.plane = FLAT
         self.contact_since: dict[str, float | None] = {side: None for side in SIDES}
         self.measured: dict[str, bool] = {side: True for side in SIDES}  # standing feet start on FLAT
@@ -99,8 +104,12 @@ class TerrainEstimator:
             if self.contact_since[side] is None:
                 self.contact_since[side] = time
             if not self.measured[side] and time - self.contact_since[side] >= self.settle_s:
-                self.plane = tangent_plane(sole[side], sole_rotation[side])
                 self.measured[side] = True
+                plane = tangent_plane(sole[side], sole_rotation[side])
+                if plane.normal[2] < self.min_normal_z:
+                    self.rejected += 1
+                    continue
+                self.plane = plane
                 rotation = np.asarray(sole_rotation[side], float)
                 self.history.append(TerrainSample(time, side, self.plane, tuple(float(v) for v in sole[side]),
                                                   float(np.arctan2(rotation[1, 0], rotation[0, 0]))))

@@ -58,6 +58,20 @@ def test_estimator_measures_each_new_stance_once_after_it_settles():
     assert len(estimator.history) == 1  # once per stance
 
 
+def test_a_plane_steeper_than_the_limit_is_not_terrain_and_the_last_one_stays():
+    estimator = TerrainEstimator(settle_s=0.0, max_slope=0.5)
+    sole = {"left": np.zeros(3), "right": np.array([0.3, -0.1, 0.0])}
+    both, left_only = {"left": True, "right": True}, {"left": True, "right": False}
+    estimator.update(0.0, left_only, sole, {"left": np.eye(3), "right": np.eye(3)})
+    good = estimator.update(0.1, both, sole, {"left": np.eye(3), "right": rotation(pitch=-0.2)})
+    assert good.slope_along(0.0) == pytest.approx(0.2)
+    estimator.update(0.2, left_only, sole, {"left": np.eye(3), "right": np.eye(3)})
+    kept = estimator.update(0.3, both, sole, {"left": np.eye(3), "right": rotation(pitch=-0.7)})  # toe up 40 deg
+    assert kept == good and estimator.rejected == 1 and len(estimator.history) == 1
+    with pytest.raises(ValueError, match="max_slope"):
+        TerrainEstimator(max_slope=2.0)
+
+
 def uphill(slope: float, through=(0.0, 0.0, 0.0), heading: float = 0.0) -> TerrainPlane:
     """The plane rising by `slope` (rad) along `heading` (rad) through the point `through` (m)."""
     normal = np.array([-np.sin(slope) * np.cos(heading), -np.sin(slope) * np.sin(heading), np.cos(slope)])
