@@ -376,10 +376,9 @@ class Controller:
                 if finished.error is not None:
                     raise finished.error  # bad parameters: a bug, as in the synchronous solve
                 state_time, stance, sequence = finished.tag
-                if sequence == self._walk_sequence:
-                    self._adopt(finished.solution, finished.params, state_time, stance, finished.solve_us)
-                else:  # solved for a walking sequence that has ended: not a plan for this one
-                    self.counters.lmpc_solve_us.append(finished.solve_us)
+                self.counters.lmpc_solve_us.append(finished.solve_us)
+                if sequence == self._walk_sequence:  # else: solved for a walk that has ended, not a plan
+                    self._took_plan(self.planner.adopt(finished.solution, finished.params, state_time), stance)
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
         if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
             planner = self.planner
@@ -399,16 +398,16 @@ class Controller:
                 self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())
             else:
                 start = time.perf_counter_ns()
-                solution = planner.solver.solve(params, planner.take_cold_start())
-                self._adopt(solution, params, now, phase.stance, (time.perf_counter_ns() - start) * 1e-3)
+                solution = planner.solve(params, now)
+                self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
+                self._took_plan(solution, phase.stance)
         if self._planned_stance != phase.stance:
             return None
         return self.planner.sample(now)
 
-    def _adopt(self, solution, params, state_time: float, stance: str, solve_us: float) -> None:
-        """Count a finished LMPC solve; a usable one becomes the plan for `stance` from `state_time` (s)."""
-        self.counters.lmpc_solve_us.append(solve_us)
-        self.planner.adopt(solution, params, state_time)
+    def _took_plan(self, solution, stance: str) -> None:
+        """After the planner adopted (or refused) a finished solve: a usable one is the plan for
+        `stance`; one that is not is counted."""
         if solution.status.usable:
             self._planned_stance = stance
         else:
