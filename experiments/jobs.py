@@ -52,18 +52,26 @@ def has_log(out_dir: Path, key: str, name: str = "emulator.npz") -> bool:
     return (session_dir(out_dir, key) / name).exists()
 
 
+def session_overrides(params: dict) -> list[str]:
+    """A job's configuration overrides (the user's, then AGF's), put where the session's two
+    processes read them: the environment, as `stepmpc --set` does. Returns them."""
+    from stepmpc.config import OVERRIDES_ENV
+
+    overrides = params["overrides"] + agf_overrides(params["agf"])
+    os.environ[OVERRIDES_ENV] = json.dumps(overrides)
+    return overrides
+
+
 def run_push_job(job: Job, out_dir: Path) -> dict:
     """Campaign worker: run one push session, return its figures (experiments.metrics)."""
-    from stepmpc.config import OVERRIDES_ENV, load_config
+    from stepmpc.config import load_config
     from stepmpc.session import run_session
 
     from .metrics import session_metrics
     from .pushes import write_push_scenario
 
     p = job.params
-    overrides = p["overrides"] + agf_overrides(p["agf"])
-    # The session's two processes read the overrides from the environment (stepmpc --set's way).
-    os.environ[OVERRIDES_ENV] = json.dumps(overrides)
+    overrides = session_overrides(p)
     scenario = write_push_scenario(Path(out_dir) / "scenarios" / f"{job.key}.toml", p["base_scenario"],
                                    p["impulse"], p["direction"], sim_duration=p["sim_duration"])
     directory = session_dir(out_dir, job.key)

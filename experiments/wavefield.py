@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .campaign import Job, run_campaign
-from .jobs import AGF_CHOICES, agf_overrides, has_log, session_dir
+from .jobs import AGF_CHOICES, agf_overrides, has_log, session_dir, session_overrides
 from .manifest import markdown_table, write_manifest
 
 TABLE_HEADERS = ["controller", "AGF", "survived", "fall time [s]", "largest amplitude crossed [m]",
@@ -62,17 +62,13 @@ def stride_velocity_error(time: np.ndarray, com: np.ndarray, commanded: np.ndarr
 
 def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     """Campaign worker: run one wave-field session, return its figures (module docstring)."""
-    import json
-    import os
-
-    from stepmpc.config import OVERRIDES_ENV, load_config
+    from stepmpc.config import load_config
     from stepmpc.session import run_session
     from stepmpc.sim.log import read_log
     from stepmpc.summary import forward_window, quat_to_matrix, swings, yaw_rad
 
     p = job.params
-    overrides = p["overrides"] + agf_overrides(p["agf"])
-    os.environ[OVERRIDES_ENV] = json.dumps(overrides)  # the session's processes read them from here
+    overrides = session_overrides(p)
     directory = session_dir(out_dir, job.key)
     summary = run_session(p["scenario"], p["controller"], p["seed"], directory, config_dir=p["config_dir"],
                           duration=p["sim_duration"], progress=None)
