@@ -130,7 +130,8 @@ class RuntimeNode:
         hw_time s, com_position m world, com_velocity m/s world, rotation base->world,
         gait_frequency_scale K of eq. 15, step_target: the planned step of the swing foot, m
         world, NaN when none), timing/* compute samples in microseconds, terrain/* one row per
-        terrain plane estimate (`terrain_arrays`), and meta (JSON: strategy, counters)."""
+        terrain plane estimate (`terrain_arrays`), and meta (JSON: strategy, counters, the terrain
+        estimates rejected as too steep)."""
         import json
 
         counters = self.controller.counters
@@ -138,7 +139,8 @@ class RuntimeNode:
                 "rejected_packets": self.stats.rejected_packets, "rearms": self.stats.rearms,
                 "skipped_packets": self.stats.skipped_packets,
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "qp_failures": counters.qp_failures,
-                "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns}
+                "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
+                "terrain_rejected": self.controller.terrain.rejected}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 
     def close(self) -> None:

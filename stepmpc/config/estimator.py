@@ -23,7 +23,7 @@ class EstimatorConfig:
                                                         doc="a new stance foot measures only after this"))
     terrain_settle_time: float = field(metadata=check(ge=0.0, le=0.2, unit="s",
                                                       doc="a new stance foot gives the terrain plane after this"))
-    terrain_max_slope: float = field(default=0.5, metadata=check(gt=0.0, lt=1.0472, unit="rad",
+    terrain_max_slope: float = field(metadata=check(gt=0.0, lt=1.0472, unit="rad",
                                      doc="a steeper estimate is not terrain (a foot not flat): the plane is kept"))
 
     def validate(self) -> None:
