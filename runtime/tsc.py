@@ -20,8 +20,8 @@ torso orientation, swing foot, wrench near the reference, posture, small |qdd|^2
                     is free to roll about its own x axis, so the roll row is left out
     wrench cone     eq. (12) and (13) in the foot frame, per foot; a swing foot's wrench is 0.
 
-Every matrix is dense with a fixed pattern: OSQP is set up once and then only `update`d, warm
-started from the previous solution. Units SI; world frame x forward, y left, z up; q and v in
+Every matrix has a fixed pattern, its structural non-zeros (`_structure`): OSQP is set up once and
+then only `update`d, warm started from the previous solution. Units SI; world frame x forward, y left, z up; q and v in
 Pinocchio's convention (see `stepmpc.model`).
 """
 
@@ -163,13 +163,17 @@ class TaskSpaceController:
         foot = model.robot.foot
         self.cone = line_foot_cone(cfg.contact.friction, foot.toe_length, foot.heel_length)
         self.tau_max = np.array([j.effort_limit for j in model.robot.actuated_joints])
-        # Fixed dense patterns: A full, P upper triangle, both in CSC (column-major) order.
-        self._a_indices = np.tile(np.arange(self.m), self.n)
-        self._a_indptr = np.arange(0, self.m * self.n + 1, self.m)
-        cols, rows = np.tril_indices(self.n)
-        self._p_rows, self._p_cols = rows, cols
-        self._p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, self.n + 1))])
-        self._p_flat = rows * self.n + cols  # the upper triangle's entries in P's C-order ravel
+        # Fixed patterns in CSC (column-major) order: the structural non-zeros of A and of P's
+        # upper triangle (see `_structure`). The dense buffers below are filled every tick and
+        # OSQP is given their entries on these patterns.
+        a_mask, p_mask = self._structure()
+        self._a_take = np.flatnonzero(a_mask.ravel(order="F"))  # into A's column-major ravel
+        self._a_indices = self._a_take % self.m
+        self._a_indptr = np.concatenate([[0], np.cumsum(a_mask.sum(axis=0))])
+        p_entries = np.flatnonzero(p_mask.ravel(order="F"))
+        self._p_rows, self._p_cols = p_entries % self.n, p_entries // self.n
+        self._p_indptr = np.concatenate([[0], np.cumsum(p_mask.sum(axis=0))])
+        self._p_flat = self._p_rows * self.n + self._p_cols  # the same entries in P's C-order ravel
         self._solver: osqp.OSQP | None = None
         self._data = model.model.createData()
         self._zero_v = np.zeros(self.nv)
@@ -190,6 +194,37 @@ class TaskSpaceController:
         self._cone_bounds = {c: cone_bounds(c, cfg.contact.fz_min, cfg.contact.fz_max) for c in (False, True)}
         self._contact_rows = list(CONTACT_ROWS)
         self._torso_jac = np.zeros((3, self.nv))  # the torso task's Jacobian: R in columns 3:6, else 0
+
+    def _structure(self) -> tuple[np.ndarray, np.ndarray]:
+        """Boolean masks of the entries of A (m x n) and of P's upper triangle (n x n) that can be
+        non-zero, from the kinematic tree: H_ij is zero unless the joint of dof i supports that
+        of dof j or the reverse (branch-induced sparsity: a leg does not load the other leg or
+        an arm); a sole's Jacobian is zero outside the dofs that support the sole; a foot's cone
+        rows read only its own wrench, through blockdiag(R^T, R^T); P's qdd block is full (the
+        CoM Jacobian is) and its wrench block diagonal. Leaving the rest out of OSQP's pattern
+        leaves the QP as it is and spares its factorisation about 70 % of the entries."""
+        model, nv = self.model.model, self.nv
+        joint_of_dof = np.empty(nv, dtype=int)
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            joint_of_dof[joint.idx_v: joint.idx_v + joint.nv] = j
+        moves = np.zeros((model.njoints, nv), dtype=bool)  # moves[j, k]: dof k lies on joint j's path
+        for j in range(1, model.njoints):
+            moves[j] = np.isin(joint_of_dof, list(model.supports[j]))
+        branch = moves[joint_of_dof]
+        a = np.zeros((self.m, self.n), dtype=bool)
+        a[:nv, :nv] = branch | branch.T  # floating-base and torque rows: H (nv = 6 + n_joints rows)
+        both_axes = np.kron(np.eye(2), np.ones((3, 3))) > 0  # blockdiag(R^T, R^T)
+        for side in SIDES:
+            sole_dofs = moves[self.model.model.frames[self.model.feet[side].sole].parentJoint]
+            cols = self.cols_wrench[side]
+            a[:nv, cols] = sole_dofs[:, None]  # -J_c^T
+            a[self.rows_contact[side], :nv] = sole_dofs  # S_F R^T J_c
+            a[self.rows_cone[side], cols] = (np.abs(self.cone) @ both_axes) > 0
+        p = np.zeros((self.n, self.n), dtype=bool)
+        p[:nv, :nv] = np.triu(np.ones((nv, nv), dtype=bool))
+        p[nv:, nv:] = np.eye(self.n - nv, dtype=bool)
+        return a, p
 
     def _kinematics(self, q: np.ndarray, v: np.ndarray) -> dict:
         """Everything the QP needs from Pinocchio, one pass: H, C, CoM Jacobian and drift, and per
@@ -298,7 +333,7 @@ class TaskSpaceController:
         kin = self._kinematics(q, v)
         a, lower, upper = self._constraints(kin, v, ref.contact)
         p, lin = self._cost(kin, q, v, ref)
-        a_values = a.ravel(order="F")
+        a_values = a.ravel(order="F").take(self._a_take)
         p_values = p.take(self._p_flat)
         if self._solver is None:
             self._solver = osqp.OSQP()

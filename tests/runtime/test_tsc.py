@@ -137,3 +137,26 @@ def test_a_foot_in_the_air_without_target_is_refused(robot_model, tsc):
     ref = standing_reference(robot_model, q, {"left": True, "right": False})
     with pytest.raises(ValueError, match="right"):
         tsc.solve(q, np.zeros(robot_model.nv), ref)
+
+
+def test_pattern_holds_every_nonzero(robot_model, tsc):
+    """OSQP gets A and P on their structural non-zeros only: at random states, in stance and in
+    swing, every entry outside that pattern is exactly zero."""
+    rng = np.random.default_rng(3)
+    a_mask, p_mask = tsc._structure()
+    nominal = robot_model.nominal_configuration
+    for contact in ({"left": True, "right": True}, {"left": True, "right": False}):
+        for _ in range(5):
+            q = nominal.copy()
+            q[3:7] = pin.Quaternion(pin.exp3(rng.normal(0.0, 0.2, 3))).coeffs()
+            q[7:] += rng.normal(0.0, 0.3, robot_model.n_joints)
+            v = rng.normal(0.0, 1.0, robot_model.nv)
+            swing = {s: FootTarget(position=robot_model.foot_placement(q, s).translation + 0.05)
+                     for s in SIDES if not contact[s]}
+            ref = standing_reference(robot_model, q, contact, swing)
+            kin = tsc._kinematics(q, v)
+            a, _, _ = tsc._constraints(kin, v, contact)
+            p, _ = tsc._cost(kin, q, v, ref)
+            assert np.all(a[~a_mask] == 0.0)
+            assert np.all(np.triu(p)[~p_mask] == 0.0)
+            assert np.count_nonzero(a[a_mask]) > 0.9 * a_mask.sum()  # the pattern is not loose either
