@@ -1,8 +1,10 @@
 """The emulator as a separate process on the Zenoh link (`stepmpc sim`).
 
 Each hardware tick the node publishes, in this order: the velocity command of the scenario
-(cmd/velocity), the oracle state (oracle mode only, hw/oracle), the status (hw/status), the
-sensor packet (hw/sensor) and the ground truth (tools/ground_truth). Joint commands (hw/command) and
+(cmd/velocity; when it changes and at the telemetry rate), the oracle state (oracle mode only,
+hw/oracle), the sensor packet (hw/sensor), the status (hw/status; at the telemetry rate and when
+the drives or the fall change) and the ground truth (tools/ground_truth; at the telemetry rate).
+The session log has every one of them at every tick. Joint commands (hw/command) and
 arm requests (hw/arm) arrive in Zenoh's threads, are decoded there and queued; anything
 malformed is refused, counted and logged, never applied.
 
@@ -67,6 +69,7 @@ class EmulatorNode:
         self.session = hardware_session(link, listen, connect)
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
+        self._published_velocity = self._published_health = None
         self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
                      subscribe(self.session, self.keys.arm, lambda data: self._on_bytes(ArmRequest, data))]
 
@@ -119,22 +122,33 @@ class EmulatorNode:
                               fall_time=em.fall.time if em.fall else -1.0)
 
     def _publish_tick(self, packet) -> None:
-        """Publish and log everything of the current tick."""
+        """Publish and log everything of the current tick. The sensor packet goes out as soon
+        as the velocity command it is to be answered with is out (only when it changed, or with
+        the telemetry); status and ground truth after it, at the telemetry rate or when the
+        drives or the fall change: every message costs both processes CPU (about 0.1 ms here)."""
         em, rec = self.emulator, self.recorder
+        telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         velocity = em.velocity_command()
-        self.pub["velocity"].put(velocity)
+        command = (velocity.forward, velocity.lateral, velocity.yaw_rate)
+        if telemetry or command != self._published_velocity:
+            self.pub["velocity"].put(velocity)
+            self._published_velocity = command
         rec.record("velocity", velocity)
         if self.oracle:
             oracle = em.oracle_state()
             self.pub["oracle"].put(oracle)
             rec.record("oracle", oracle)
-        status = self._status()
-        self.pub["status"].put(status)
-        rec.record("status", status)
         self.pub["sensor"].put(packet)
         rec.record("sensor", packet)
+        status = self._status()
+        health = (status.drive_mode, status.watchdog_trips, status.fallen)
+        if telemetry or health != self._published_health:
+            self.pub["status"].put(status)
+            self._published_health = health
+        rec.record("status", status)
         truth = em.ground_truth()
-        self.pub["ground_truth"].put(truth)
+        if telemetry:
+            self.pub["ground_truth"].put(truth)
         rec.record("truth", truth)
 
     # -------------------------------------------------------------- main loop

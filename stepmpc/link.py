@@ -13,10 +13,10 @@ Key expressions (ROBOT is the robot id of [link]):
     stepmpc/ROBOT/hw/sensor        hardware -> runtime   SensorPacket, one per hardware tick
     stepmpc/ROBOT/hw/command       runtime -> hardware   JointCommand
     stepmpc/ROBOT/hw/arm           runtime -> hardware   ArmRequest (arm, re-arm after a trip, disarm)
-    stepmpc/ROBOT/hw/status        hardware -> all       EmulatorStatus, every tick
+    stepmpc/ROBOT/hw/status        hardware -> all       EmulatorStatus, at the telemetry rate and on change
     stepmpc/ROBOT/hw/oracle        hardware -> runtime   OracleState (only in oracle mode)
-    stepmpc/ROBOT/cmd/velocity     scenario -> runtime   VelocityCommand
-    stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth: for tools and visualisation
+    stepmpc/ROBOT/cmd/velocity     scenario -> runtime   VelocityCommand, on change and at the telemetry rate
+    stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth, at the telemetry rate: tools, visualisation
                                                          only; a controller must never subscribe
 """
 
@@ -123,7 +123,8 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
 
 class HardwareClient:
     """The runtime's end of the link: arm/disarm, send joint commands, wait for sensor packets.
-    `tools=True` also subscribes to the ground truth (tools and tests only, never a controller)."""
+    `tools=True` also subscribes to the status, the oracle state and the ground truth (tools and
+    tests only, never a controller)."""
 
     def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False):
         import queue
@@ -146,9 +147,9 @@ class HardwareClient:
         self.command = Publisher(self.session, self.keys.command, self.robot_id)
         self.arm_pub = Publisher(self.session, self.keys.arm, self.robot_id)
         self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self.packets.put(d))]
-        watched = [("status", EmulatorStatus), ("velocity", VelocityCommand), ("oracle", OracleState)]
-        if tools:
-            watched.append(("ground_truth", GroundTruth))
+        watched = [("velocity", VelocityCommand)]
+        if tools:  # a controller acts on its sensor packets; decoding these would only cost it time
+            watched += [("status", EmulatorStatus), ("oracle", OracleState), ("ground_truth", GroundTruth)]
         for name, kind in watched:
             self._subs.append(subscribe(self.session, getattr(self.keys, name),
                                         lambda d, name=name, kind=kind: self._keep(name, kind, d)))

@@ -140,7 +140,7 @@ class ArmRequest:
 
 @dataclass
 class EmulatorStatus:
-    """The hardware's health, published every tick on the status key."""
+    """The hardware's health, on the status key at the telemetry rate and when it changes."""
 
     seq: int = 0  # hardware tick
     hw_time: float = 0.0  # s

@@ -73,6 +73,7 @@ class Link:
 class HardwareConfig:
     physics_rate: float = field(metadata=check(ge=200.0, le=10000.0, unit="Hz"))
     tick_rate: float = field(metadata=check(ge=100.0, le=2000.0, unit="Hz", doc="hardware (sensor/command) tick"))
+    telemetry_rate: float = field(metadata=check(gt=0.0, unit="Hz", doc="status and tools' ground truth on the link"))
     latency_ticks: int = field(metadata=check(ge=0, le=100, doc="a command for tick n acts at tick n + latency"))
     watchdog_timeout: float = field(metadata=check(gt=0.0, unit="s"))
     damping_gain: float = field(metadata=check(ge=0.0, unit="N m s/rad", doc="kd of the drivers' damping mode"))
@@ -90,6 +91,10 @@ class HardwareConfig:
         return round(self.physics_rate / self.tick_rate)
 
     @property
+    def ticks_per_telemetry(self) -> int:
+        return round(self.tick_rate / self.telemetry_rate)
+
+    @property
     def tick_period(self) -> float:
         """Hardware tick period, s."""
         return 1.0 / self.tick_rate
@@ -99,5 +104,8 @@ class HardwareConfig:
         if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"physics_rate {self.physics_rate} Hz must be an integer multiple of tick_rate "
                              f"{self.tick_rate} Hz")
+        every = self.tick_rate / self.telemetry_rate
+        if every < 1.0 or abs(every - round(every)) > 1e-9:
+            raise ValueError(f"telemetry_rate {self.telemetry_rate} Hz must divide tick_rate {self.tick_rate} Hz")
         if self.watchdog_timeout < 2.0 / self.tick_rate:
             raise ValueError(f"watchdog_timeout {self.watchdog_timeout} s must span at least two ticks")

@@ -135,3 +135,8 @@ def test_cli_set_reaches_the_environment_for_child_processes(monkeypatch, capsys
     assert main(["--set", "robot.foot.toe_length=0.11", "config", "show", "robot"]) == 0
     assert json.loads(capsys.readouterr().out)["robot"]["foot"]["toe_length"] == 0.11
     assert json.loads(os.environ[OVERRIDES_ENV]) == ["robot.foot.toe_length=0.11"]
+
+
+def test_telemetry_rate_must_divide_the_tick_rate(config_copy):
+    _edit(config_copy / "hardware.toml", "telemetry_rate = 50.0", "telemetry_rate = 60.0")
+    _refused(config_copy, "hardware.toml", "telemetry_rate 60.0 Hz must divide tick_rate 500.0 Hz")

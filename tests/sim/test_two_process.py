@@ -1,8 +1,11 @@
 """The emulator as a second process over Zenoh on loopback, in lockstep: a PD stander holds the
 robot up; latency, watchdog, malformed packets; identical logs for identical seeds."""
 
+import time
+
 import numpy as np
 
+from stepmpc.link import subscribe
 from stepmpc.messages import HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode
 from stepmpc.sim.log import read_log
 
@@ -15,15 +18,45 @@ def _arm_and_first_packet(sim):
     return packet
 
 
+def _telemetry_of(sim, name: str, seq: int, timeout: float = 5.0):
+    """The `name` message (status, ground_truth) of tick `seq`, which follows that tick's sensor
+    packet on the link."""
+    deadline = time.perf_counter() + timeout
+    while time.perf_counter() < deadline:
+        msg = sim.client.get(name)
+        if msg is not None and msg.seq >= seq:
+            assert msg.seq == seq, f"{name} of tick {seq} skipped (got {msg.seq})"
+            return msg
+        time.sleep(0.001)
+    raise TimeoutError(f"no {name} for tick {seq} within {timeout} s")
+
+
 def test_pd_stander_holds_the_robot_up(tmp_path, sim_process):
     sim = sim_process(edited_config_dir(tmp_path), "stand", "--duration", "3", "--log", str(tmp_path / "s.npz"))
+    counts = {name: 0 for name in ("sensor", "status", "ground_truth", "velocity")}
+
+    def count(name):
+        def on_bytes(_data):
+            counts[name] += 1
+        return on_bytes
+
+    subs = [subscribe(sim.client.session, getattr(sim.client.keys, name), count(name)) for name in counts]
     packet = _arm_and_first_packet(sim)
     while packet.seq < 1500:
         sim.client.send(stand_command(sim.config, packet))
         packet = sim.client.next_packet()
-    truth = sim.client.get("ground_truth")
+    truth = _telemetry_of(sim, "ground_truth", packet.seq - packet.seq % sim.config.hardware.ticks_per_telemetry)
     outcome = sim.finish()
+    for sub in subs:
+        sub.undeclare()
     assert not outcome["fallen"] and outcome["deadline_misses"] == 0 and outcome["end"] == "duration"
+    # The link carries a sensor packet every tick and the slow telemetry at its rate (the status
+    # also when the drives change: at the arm), the log every message at every tick.
+    every = sim.config.hardware.ticks_per_telemetry
+    assert counts["sensor"] >= 1501
+    assert 1500 // every <= counts["ground_truth"] <= 1500 // every + 2
+    assert 1500 // every <= counts["status"] <= 1500 // every + 4
+    assert 1500 // every <= counts["velocity"] <= 1500 // every + 2
     assert truth.base_position[2] > 0.58
     assert truth.contact.tolist() == [1.0, 1.0]
     weight = 9.81 * sum(link.mass for link in sim.config.robot.links)
@@ -70,7 +103,9 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, sim_process):
     assert packet.drive_mode == DriveMode.DAMPING
     assert last_sent + timeout_ticks < packet.seq <= last_sent + timeout_ticks + 2
     packet = sim.client.next_packet()
-    truth = sim.client.get("ground_truth")
+    while packet.seq % hw.ticks_per_telemetry:  # the ground truth goes out with the telemetry
+        packet = sim.client.next_packet()
+    truth = _telemetry_of(sim, "ground_truth", packet.seq)
     expected = -hw.damping_gain * truth.joint_velocity
     assert np.abs(packet.joint_torque - expected).max() < 0.5
     status = sim.client.get("status")
