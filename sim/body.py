@@ -79,10 +79,15 @@ class PybulletBody:
 
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Base link frame: position in the world (m) and rotation matrix base -> world."""
-        pos, quat = pybullet.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
-        rot_inertial = _matrix(quat)
+        com, quat = pybullet.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
+        return self.base_frame(com, quat)
+
+    def base_frame(self, inertial_position, inertial_quat_xyzw) -> tuple[np.ndarray, np.ndarray]:
+        """The base link frame (position m, rotation base -> world) from the pose of the base's
+        inertial frame, which is what PyBullet reports."""
+        rot_inertial = _matrix(inertial_quat_xyzw)
         rot = rot_inertial @ self._base_inertial_rot.T
-        return np.array(pos) - rot @ self._base_inertial_pos, rot
+        return np.array(inertial_position) - rot @ self._base_inertial_pos, rot
 
     def link_frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """A link's URDF frame: position in the world (m) and rotation matrix link -> world."""

@@ -62,6 +62,23 @@ def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([axis * math.sin(angle / 2), [math.cos(angle / 2)]])
 
 
+@dataclass(frozen=True)
+class PhysicsState:
+    """PyBullet's state of the robot after a physics step, world frame: the base link frame's
+    position (m) and rotation (base -> world), the base inertial frame's position (m) and
+    velocity (m/s), the base frame origin's velocity (m/s) and the angular velocity (rad/s), the
+    actuated joints' angles (rad) and rates (rad/s)."""
+
+    base_position: np.ndarray
+    base_rotation: np.ndarray
+    base_com: np.ndarray
+    base_com_velocity: np.ndarray
+    base_velocity: np.ndarray
+    base_angular_velocity: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+
+
 class Emulator:
     """The hardware emulator. `config` is `stepmpc.config.load_config()` (robot and hardware
     sections); `scenario` a `Scenario` or its name; `seed` fixes every noise source."""
@@ -145,7 +162,7 @@ class Emulator:
         self.accel_bias = np.zeros(3)
         self.orientation_bias = np.zeros(3)
         self.fall: FallInfo | None = None
-        self._base_velocity_prev = self._base_origin_velocity()[0]
+        self._state: PhysicsState | None = None
         self.base_acceleration = np.zeros(3)
         return self.sensor_packet()
 
@@ -221,17 +238,24 @@ class Emulator:
         return tau
 
     # ----------------------------------------------------------------- physics
-    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        states = pybullet.getJointStates(self.body.id, self.body.joint_ids, physicsClientId=self.client)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    def _physics_state(self) -> PhysicsState:
+        """The robot's state after the latest physics step, read from PyBullet once per step (a
+        tick reads it for the drivers, the fall check, the sensors and the ground truth)."""
+        if self._state is None:
+            c, body = self.client, self.body
+            com, quat = pybullet.getBasePositionAndOrientation(body.id, physicsClientId=c)
+            v_com, w = pybullet.getBaseVelocity(body.id, physicsClientId=c)
+            pos, rot = body.base_frame(com, quat)
+            com, v_com, w = np.array(com), np.array(v_com), np.array(w)
+            joints = pybullet.getJointStates(body.id, body.joint_ids, physicsClientId=c)
+            self._state = PhysicsState(base_position=pos, base_rotation=rot, base_com=com, base_com_velocity=v_com,
+                                       base_velocity=v_com + _cross(w, pos - com), base_angular_velocity=w,
+                                       q=np.array([j[0] for j in joints]), qd=np.array([j[1] for j in joints]))
+        return self._state
 
-    def _base_origin_velocity(self) -> tuple[np.ndarray, np.ndarray]:
-        """Linear velocity of the base link frame origin and angular velocity, world."""
-        v_com, w = pybullet.getBaseVelocity(self.body.id, physicsClientId=self.client)
-        v_com, w = np.array(v_com), np.array(w)
-        pos, rot = self.body.base_pose()
-        com = np.array(pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=self.client)[0])
-        return v_com + _cross(w, pos - com), w
+    def _step_physics(self) -> None:
+        pybullet.stepSimulation(physicsClientId=self.client)
+        self._state = None
 
     def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
         """The push acting at time t (s): force (N, world), link index, point (m, world)."""
@@ -249,8 +273,8 @@ class Emulator:
         self._update_drive()
         applied_seq = self.active.seq if (self.active is not None and self.drive_mode == DriveMode.ARMED) else -1
         for step in range(self.substeps):
-            q, qd = self._joint_state()
-            tau = self._joint_torque(q, qd)
+            state = self._physics_state()
+            tau = self._joint_torque(state.q, state.qd)
             pybullet.setJointMotorControlArray(self.body.id, self.body.joint_ids, pybullet.TORQUE_CONTROL,
                                                forces=tau.tolist(), physicsClientId=self.client)
             # External forces last one step: re-applied every physics step.
@@ -259,10 +283,9 @@ class Emulator:
             if self.push_force.any():
                 pybullet.applyExternalForce(self.body.id, link, self.push_force.tolist(), self.push_point.tolist(),
                                             pybullet.WORLD_FRAME, physicsClientId=self.client)
-            if step == self.substeps - 1:
-                v_before = self._base_origin_velocity()[0]
-            pybullet.stepSimulation(physicsClientId=self.client)
-        self.base_acceleration = (self._base_origin_velocity()[0] - v_before) / self.dt_physics
+            v_before = state.base_velocity
+            self._step_physics()
+        self.base_acceleration = (self._physics_state().base_velocity - v_before) / self.dt_physics
         self.applied_torque = tau
         self.applied_seq = applied_seq
         self.seq += 1
@@ -273,7 +296,8 @@ class Emulator:
     def _check_fall(self) -> None:
         if self.fall is not None:
             return
-        pos, rot = self.body.base_pose()
+        state = self._physics_state()
+        pos, rot = state.base_position, state.base_rotation
         height = pos[2] - float(self.scenario.terrain.height(pos[0], pos[1]))
         tilt = math.acos(max(-1.0, min(1.0, rot[2, 2])))
         limits = self.scenario.fall
@@ -292,15 +316,14 @@ class Emulator:
     def sensor_packet(self) -> SensorPacket:
         """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
         enc, imu, rng = self.hw.encoder, self.hw.imu, self.rng
-        q, qd = self._joint_state()
+        state = self._physics_state()
+        q, qd, rot = state.q, state.qd, state.base_rotation
         q_meas = q + rng.normal(0.0, enc.position_std, q.shape) if enc.position_std else q.copy()
         if enc.position_resolution > 0.0:
             q_meas = np.round(q_meas / enc.position_resolution) * enc.position_resolution
         qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)
-        _, rot = self.body.base_pose()
         quat = np.array(self.body._quat_from_matrix(rot))
-        _, w_world = self._base_origin_velocity()
-        gyro = rot.T @ w_world + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
+        gyro = rot.T @ state.base_angular_velocity + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
         specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
         accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
         error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
@@ -329,15 +352,13 @@ class Emulator:
     def ground_truth(self) -> GroundTruth:
         """The true state now (tools only)."""
         c = self.client
-        pos, rot = self.body.base_pose()
-        v, w = self._base_origin_velocity()
-        q, qd = self._joint_state()
+        state = self._physics_state()
+        pos, rot = state.base_position, state.base_rotation
+        v, w, q, qd = state.base_velocity, state.base_angular_velocity, state.q.copy(), state.qd.copy()
         states = pybullet.getLinkStates(self.body.id, self.link_indices, computeLinkVelocity=1,
                                         physicsClientId=c)
-        base_com, _ = pybullet.getBasePositionAndOrientation(self.body.id, physicsClientId=c)
-        base_vel, _ = pybullet.getBaseVelocity(self.body.id, physicsClientId=c)
-        coms = np.array([base_com] + [s[0] for s in states])
-        vels = np.array([base_vel] + [s[6] for s in states])
+        coms = np.array([state.base_com] + [s[0] for s in states])
+        vels = np.array([state.base_com_velocity] + [s[6] for s in states])
         m = self.link_masses
         contact = np.zeros(2)
         wrench = np.zeros((2, 6))
