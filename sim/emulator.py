@@ -192,11 +192,13 @@ class Emulator:
         self.active = None
         self.pending.clear()
 
-    def receive(self, command: JointCommand) -> bool:
-        """A command arrives before the next tick is simulated. Stale ones (seq not newer than the
-        last), and ones the drivers cannot take (arrays of the wrong size, NaN or infinity,
-        negative gains) are refused and counted in `rejected_commands`. Returns whether it was
-        accepted."""
+    def receive(self, command: JointCommand, tick: int | None = None) -> bool:
+        """A command arrives at hardware tick `tick` (default: the current one), before the next
+        tick is simulated; it acts from tick `tick + latency_ticks`. Stale ones (seq not newer
+        than the last), and ones the drivers cannot take (arrays of the wrong size, NaN or
+        infinity, negative gains) are refused and counted in `rejected_commands`. Returns
+        whether it was accepted."""
+        tick = self.seq if tick is None else tick
         if command.seq <= self.last_received_seq:
             return False
         arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
@@ -206,8 +208,8 @@ class Emulator:
             self.rejected_commands += 1
             return False
         self.last_received_seq = command.seq
-        self.last_valid_tick = self.seq
-        self.pending.append((self.seq + self.hw.latency_ticks, command))
+        self.last_valid_tick = tick
+        self.pending.append((tick + self.hw.latency_ticks, command))
         return True
 
     def _update_drive(self) -> None:

@@ -14,8 +14,10 @@ re-published every 50 ms so a late subscriber still gets it. Then:
 - lockstep: tick n is simulated once a command with seq >= n has arrived, or after
   `lockstep_timeout` (counted as a deadline miss); while waiting, packet n is re-published every
   50 ms. A run is deterministic for a given seed.
-- realtime: tick n is simulated at wall time n / tick_rate after arming; a tick without a fresh
-  command is a deadline miss and the previous command is held.
+- realtime: packet n goes out at wall time n / tick_rate after arming, and tick n's physics is
+  simulated right after it (packet n + 1 then waits for its wall time). A command arriving
+  before packet n + 1 goes out arrives at tick n; no command answering packet n by then is a
+  deadline miss, and the previous command is held.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class EmulatorNode:
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
         self._published_velocity = self._published_health = None
+        self._published_seq = 0  # the newest sensor packet out: commands arrive at its tick
         self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
                      subscribe(self.session, self.keys.arm, lambda data: self._on_bytes(ArmRequest, data))]
 
@@ -139,6 +142,7 @@ class EmulatorNode:
             self.pub["oracle"].put(oracle)
             rec.record("oracle", oracle)
         self.pub["sensor"].put(packet)
+        self._published_seq = packet.seq
         rec.record("sensor", packet)
         status = self._status()
         health = (status.drive_mode, status.watchdog_trips, status.fallen)
@@ -164,14 +168,16 @@ class EmulatorNode:
         return True
 
     def _receive(self, commands: list[JointCommand]) -> bool:
-        """Hand commands to the drivers; True if one answers the current tick."""
+        """Hand commands to the drivers, as arriving at the tick of the newest packet out; True
+        if one answers that packet."""
         em = self.emulator
+        tick = self._published_seq
         fresh = False
         for command in commands:
             refused = em.rejected_commands
-            if em.receive(command):
-                self.recorder.record("command", command, arrival_tick=em.seq)
-                fresh = fresh or command.seq >= em.seq
+            if em.receive(command, tick):
+                self.recorder.record("command", command, arrival_tick=tick)
+                fresh = fresh or command.seq >= tick
             elif em.rejected_commands > refused:
                 self.recorder.fault(em.seq, "drivers", f"command {command.seq} refused (negative gains)")
         return fresh
@@ -196,6 +202,20 @@ class EmulatorNode:
         self.run_wall_time = time.perf_counter() - start
         return self._finish(end)
 
+    def _await_command(self, packet, fresh: bool) -> bool:
+        """Lockstep: wait for the command answering `packet` (re-publishing the packet every
+        REPUBLISH_PERIOD) up to `lockstep_timeout`; whether it came."""
+        em = self.emulator
+        fresh = self._receive(self._drain()) or fresh
+        next_republish = time.perf_counter() + REPUBLISH_PERIOD
+        give_up = time.perf_counter() + em.hw.lockstep_timeout
+        while not fresh and time.perf_counter() < give_up:
+            fresh = self._receive(self._drain(block_until=min(next_republish, give_up)))
+            if not fresh and time.perf_counter() >= next_republish:
+                self.pub["sensor"].put(packet)
+                next_republish += REPUBLISH_PERIOD
+        return fresh
+
     def _run_ticks(self, n_ticks: int, packet, fresh: bool, start: float) -> str:
         """The tick loop; returns how the run ended ("duration" or "fall")."""
         em = self.emulator
@@ -204,17 +224,18 @@ class EmulatorNode:
         pushes = {p.start: p for p in em.scenario.pushes}
         end = "duration"
         while em.seq < n_ticks:
+            for t0, push in pushes.items():
+                if abs(em.time - t0) < 0.5 * period:
+                    self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
             if self.lockstep:
-                fresh = self._receive(self._drain()) or fresh
-                next_republish = time.perf_counter() + REPUBLISH_PERIOD
-                give_up = time.perf_counter() + em.hw.lockstep_timeout
-                while not fresh and time.perf_counter() < give_up:
-                    fresh = self._receive(self._drain(block_until=min(next_republish, give_up)))
-                    if not fresh and time.perf_counter() >= next_republish:
-                        self.pub["sensor"].put(packet)
-                        next_republish += REPUBLISH_PERIOD
+                fresh = self._await_command(packet, fresh)
+                packet = em.tick()
             else:
-                delay = start + (em.seq + 1) * period - time.perf_counter()
+                # Realtime: tick n's physics runs as soon as packet n is out (the command it needs,
+                # due at tick n, is in by then), and packet n + 1 waits for its wall time: a packet
+                # goes out on time, as a robot reads its sensors at the tick, not after the physics.
+                packet = em.tick()
+                delay = start + em.seq * period - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
                 elif delay < -period:
@@ -223,10 +244,6 @@ class EmulatorNode:
             if not fresh and em.drive_mode == DriveMode.ARMED:
                 with self.counters.lock:
                     self.counters.deadline_misses += 1
-            for t0, push in pushes.items():
-                if abs(em.time - t0) < 0.5 * period:
-                    self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
-            packet = em.tick()
             fresh = False
             if em.watchdog_trips > trips:
                 trips = em.watchdog_trips
