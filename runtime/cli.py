@@ -8,7 +8,7 @@ import json
 import math
 import sys
 
-from stepmpc.cli import bench_subparsers, print_json
+from stepmpc.cli import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 from stepmpc.messages import VelocityCommand
 
@@ -31,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     runtime.add_argument("--lmpc-thread", action="store_true",
                          help="solve the LMPC on a worker thread beside the tick, as on the robot (for realtime "
                          "hardware; default: inside the tick, deterministic)")
+    add_cpu_argument(runtime)
     runtime.set_defaults(func=run_runtime)
 
     bench = bench_subparsers(subparsers).add_parser(
@@ -58,6 +59,7 @@ def run_runtime(args) -> int:
 
     config = load_config(args.config)
     velocity = fixed_velocity(args)
+    pin_to_cpu(args.cpu)
     print(f"stepmpc runtime: controller {args.controller}, velocity "
           f"{'from the command key' if velocity is None else velocity}", flush=True)
     stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread)

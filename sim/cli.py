@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from stepmpc.cli import bench_subparsers, print_json
+from stepmpc.cli import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 
 
@@ -27,6 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                      help="also connect to this endpoint, e.g. a `stepmpc router` (repeatable)")
     sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
+    add_cpu_argument(sim)
     sim.set_defaults(func=run_sim)
 
     router = subparsers.add_parser("router", help="run a Zenoh router for setups of several machines")
@@ -58,6 +59,7 @@ def run_sim(args) -> int:
 
     config = load_config(args.config)
     scenario = load_scenario(args.scenario, args.config)
+    pin_to_cpu(args.cpu)
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
     node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,

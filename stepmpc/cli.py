@@ -42,6 +42,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def add_cpu_argument(parser: argparse.ArgumentParser) -> None:
+    """`--cpu N`: run the process on one CPU (see `pin_to_cpu`)."""
+    parser.add_argument("--cpu", type=int, default=None, metavar="N",
+                        help="run on CPU N only (Linux affinity, threads included; default: any)")
+
+
+def pin_to_cpu(cpu: int | None) -> None:
+    """Restrict this process, and the threads it starts later, to CPU `cpu` (None: leave it).
+    A realtime process that the scheduler moves between cores starts each tick on cold caches;
+    on a robot computer the controller gets a core of its own the same way."""
+    if cpu is None:
+        return
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise ConfigError("command line", "--cpu", f"CPU {cpu} is not available to this process (allowed: {allowed})")
+    os.sched_setaffinity(0, {cpu})
+
+
 def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubParsersAction:
     """The `bench` command group's subparsers, created by whichever module asks first, so that
     several packages can each add `bench <name>` without conflicting."""

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from stepmpc.config import load_config
+from stepmpc.cli import pin_to_cpu
+from stepmpc.config import ConfigError, load_config
 from stepmpc.session import run_session
 
 CONTROLLER = "lmpc"  # the paper's controller, the sessions' default; the baselines: tests/experiments
@@ -82,3 +83,8 @@ def test_a_session_on_uneven_terrain_reports_the_slope_estimates_and_plots_them(
 def test_a_flat_session_has_no_terrain_block(stand_dir):
     assert "terrain" not in json.loads((stand_dir / "summary.json").read_text())
     assert not (stand_dir / "terrain.png").exists()
+
+
+def test_a_cpu_the_process_does_not_have_is_refused():
+    with pytest.raises(ConfigError, match="--cpu: CPU 4096 is not available to this process"):
+        pin_to_cpu(4096)
