@@ -3,8 +3,8 @@
 The session picks a free loopback endpoint, starts `stepmpc sim` (listening there) and
 `stepmpc runtime` (connecting there), shows progress from the emulator's tools-only ground-truth
 key, and stops both cleanly: when the emulator ends the scenario (its duration or a fall), when
-either process dies, or on Ctrl-C. With --realtime on two or more CPUs the emulator and the
-runtime each get a CPU of their own (`--cpu`). It then writes into the output directory:
+either process dies, or on Ctrl-C. On two or more CPUs the emulator and the runtime each get a
+CPU of their own (`--cpu`). It then writes into the output directory:
 
     emulator.npz   the emulator's session log (stepmpc.sim.log)
     runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
@@ -147,7 +147,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz")]
     runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    if realtime and len(cpus) >= 2:  # a core each: neither process waits for, or is moved off, a core
+    if len(cpus) >= 2:  # a core each: neither process waits for, or is moved off, a core (lockstep too)
         sim_args += ["--cpu", str(cpus[0])]
         runtime_args += ["--cpu", str(cpus[1])]
     start = time.perf_counter()
