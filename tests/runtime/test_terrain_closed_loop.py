@@ -33,20 +33,14 @@ def slope_walk(request, config):
     return result, errors[on_slope]
 
 
-def test_the_slope_estimated_at_touchdown_is_mostly_within_a_degree_on_the_8_degree_slope(slope_walk):
+def test_the_slope_estimated_at_every_touchdown_is_within_a_degree_on_the_8_degree_slope(slope_walk):
     result, errors = slope_walk
     assert result.fall is None, result.fall
     assert result.com[-1, 0] > 1.0  # it climbed
     degrees = np.degrees(np.abs(errors))
     assert len(degrees) >= 15, degrees
     assert np.median(degrees) < 0.3, degrees
-    # Not every one: about one stance in 25 is 1.1 to 3.2 degrees off. Observed: in a short swing
-    # (K near its maximum) the swing foot lags its landing pitch by up to 9 degrees, lands toe
-    # first and that stance rocks on its toe edge, never flat (the cause is not confirmed).
-    # Seeds 0-1 give 90-100 percent within a degree over 20-27 touchdowns (one outlier is 4-5
-    # percent), the outliers at most 3.2 degrees off.
-    assert np.mean(degrees < 1.0) >= 0.85, degrees
-    assert degrees.max() < 4.0, degrees
+    assert degrees.max() < 1.0, degrees
     # Without a flat-ground prior the estimate follows the climb (leg odometry: it drifts slowly).
     assert np.abs(result.est_com[:, 2] - result.com[:, 2]).max() < 0.1
 
