@@ -71,7 +71,7 @@ class EmulatorNode:
         self.session = hardware_session(link, listen, connect)
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
-        self._published_velocity = self._published_health = None
+        self._published_content: dict[str, object] = {}  # per slow key, the content last published
         self._published_seq = 0  # the newest sensor packet out: commands arrive at its tick
         self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
                      subscribe(self.session, self.keys.arm, lambda data: self._on_bytes(ArmRequest, data))]
@@ -132,10 +132,7 @@ class EmulatorNode:
         em, rec = self.emulator, self.recorder
         telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         velocity = em.velocity_command()
-        command = (velocity.forward, velocity.lateral, velocity.yaw_rate)
-        if telemetry or command != self._published_velocity:
-            self.pub["velocity"].put(velocity)
-            self._published_velocity = command
+        self._publish_slow("velocity", velocity, telemetry, (velocity.forward, velocity.lateral, velocity.yaw_rate))
         rec.record("velocity", velocity)
         if self.oracle:
             oracle = em.oracle_state()
@@ -145,15 +142,18 @@ class EmulatorNode:
         self._published_seq = packet.seq
         rec.record("sensor", packet)
         status = self._status()
-        health = (status.drive_mode, status.watchdog_trips, status.fallen)
-        if telemetry or health != self._published_health:
-            self.pub["status"].put(status)
-            self._published_health = health
+        self._publish_slow("status", status, telemetry, (status.drive_mode, status.watchdog_trips, status.fallen))
         rec.record("status", status)
         truth = em.ground_truth()
-        if telemetry:
-            self.pub["ground_truth"].put(truth)
+        self._publish_slow("ground_truth", truth, telemetry)
         rec.record("truth", truth)
+
+    def _publish_slow(self, name: str, msg, telemetry: bool, content=None) -> None:
+        """Publish `msg` on key `name` with the telemetry, or when its `content` (what its
+        subscribers act on) differs from what went out last."""
+        if telemetry or (content is not None and content != self._published_content.get(name)):
+            self.pub[name].put(msg)
+            self._published_content[name] = content
 
     # -------------------------------------------------------------- main loop
     def _wait_for_arm(self, packet) -> bool:
