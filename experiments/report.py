@@ -20,14 +20,11 @@ from pathlib import Path
 
 from .manifest import fmt, markdown_table, read_manifest
 from .pushes import DIRECTIONS, PAPER_IMPULSE
+from .sweep import label_of
 
 TITLES = {"push-comparison": "Push comparison (Ding et al. 2022, Fig. 2)",
           "push-sweep": "Push sweep: largest impulse survived",
           "wavefield": "Wave field (Ding et al. 2022, Fig. 1)"}
-
-
-def _label(controller: str, agf: str) -> str:
-    return f"{controller} AGF {agf}"
 
 
 def _comparison_outcomes(manifests) -> dict[str, str]:
@@ -46,13 +43,13 @@ def _comparison_outcomes(manifests) -> dict[str, str]:
             else:
                 gave_up = "disarmed" in (case.get("end") or "")
                 text = f"fell at {fmt(case['fall_time'])} s" + (" (controller disarmed itself)" if gave_up else "")
-            out[_label(case["controller"], case["agf"])] = text
+            out[label_of(case["controller"], case["agf"])] = text
     return out
 
 
 def _comparison_step_times(manifests) -> dict[str, float | None]:
     """label -> mean touchdown-to-touchdown time (s) after the paper's push."""
-    return {_label(case["controller"], case["agf"]): case.get("step_time_mean_s")
+    return {label_of(case["controller"], case["agf"]): case.get("step_time_mean_s")
             for _, manifest in manifests if manifest["experiment"] == "push-comparison"
             for case in manifest["figures"]["cases"]}
 
@@ -89,7 +86,7 @@ def agf_comparison(manifests) -> str | None:
     controllers = sorted({label.rsplit(" AGF ", 1)[0] for label in [*largest, *outcomes, *tracking]})
     rows = []
     for controller in controllers:
-        on, off = _label(controller, "on"), _label(controller, "off")
+        on, off = label_of(controller, "on"), label_of(controller, "off")
         if not any(on in d and off in d for d in (largest, outcomes, tracking)):
             continue
         for label in (on, off):

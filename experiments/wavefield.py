@@ -65,7 +65,8 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     from stepmpc.config import load_config
     from stepmpc.session import run_session
     from stepmpc.sim.log import read_log
-    from stepmpc.summary import forward_window, quat_to_matrix, swings, yaw_rad
+    from stepmpc.model import yaw_of
+    from stepmpc.summary import forward_window, quat_to_matrix, swings
 
     p = job.params
     overrides = session_overrides(p)
@@ -78,7 +79,7 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     time = truth["hw_time"]
     commanded = log.streams.get("velocity", {}).get("forward", np.zeros_like(time))
     window = forward_window(time, commanded)
-    heading = float(yaw_rad(quat_to_matrix(truth["base_quat_xyzw"][:1]))[0])
+    heading = float(yaw_of(quat_to_matrix(truth["base_quat_xyzw"][:1]))[0])
     swing_times = [s for _, _, s in swings(time, truth["contact"])]
     terrain = summary.get("terrain", {})
     return {

@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from stepmpc.config import Config
 from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
-from stepmpc.model import GRAVITY, SIDES, RobotModel
+from stepmpc.model import GRAVITY, SIDES, RobotModel, yaw_of
 
 from .agf import AdaptiveGaitFrequency
 from .estimator import EstimatedState, StateEstimator
@@ -60,10 +60,6 @@ class ControllerCounters:
     touchdowns: int = 0
     tsc_us: list[float] = field(default_factory=list)
     lmpc_solve_us: list[float] = field(default_factory=list)
-
-
-def _yaw(rotation: np.ndarray) -> float:
-    return math.atan2(rotation[1, 0], rotation[0, 0])
 
 
 class Controller:
@@ -144,7 +140,7 @@ class Controller:
         self.state = state
         self.terrain.update(sensor.hw_time, phase.contact, state.sole, state.sole_rotation)
         if self.yaw_ref is None:
-            self.yaw_ref = _yaw(state.rotation)
+            self.yaw_ref = float(yaw_of(state.rotation))
         self.yaw_ref += command.yaw_rate * dt
         k = self.k = self._gait_frequency(dt, sensor, state)
         phase = self._transitions(dt, k, state, command)
@@ -385,7 +381,7 @@ class Controller:
             ts = planner.cfg.nominal_ts / self.k
             velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as _plan_step
             first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-            sole_yaw = _yaw(state.sole_rotation[phase.stance])
+            sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
             params = planner.parameters(
                 state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
                 self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,

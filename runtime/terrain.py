@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stepmpc.model import SIDES
+from stepmpc.model import SIDES, yaw_of
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,6 @@ class TerrainEstimator:
                     self.rejected += 1
                     continue
                 self.plane = plane
-                rotation = np.asarray(sole_rotation[side], float)
                 self.history.append(TerrainSample(time, side, self.plane, tuple(float(v) for v in sole[side]),
-                                                  float(np.arctan2(rotation[1, 0], rotation[0, 0]))))
+                                                  float(yaw_of(sole_rotation[side]))))
         return self.plane

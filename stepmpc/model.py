@@ -34,6 +34,13 @@ SIDES = ("left", "right")
 GRAVITY = 9.81  # m/s^2, the magnitude used by every engine in the product
 
 
+def yaw_of(rotation: np.ndarray) -> np.ndarray:
+    """Yaw (rad, about world z from world x) of rotations body -> world, shape (..., 3, 3): the
+    heading of the body's x axis projected on the ground."""
+    rotation = np.asarray(rotation, float)
+    return np.arctan2(rotation[..., 1, 0], rotation[..., 0, 0])
+
+
 def _fmt(value: float) -> str:
     # repr() of a float is the shortest string that round-trips: deterministic and exact.
     return repr(float(value))

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .summary import pitch_deg, quat_to_matrix, scenario_terrain, swings, yaw_rad
+from .model import yaw_of
+from .summary import pitch_deg, quat_to_matrix, scenario_terrain, swings
 
 _PUSH_EVENT = re.compile(r"push .* for ([0-9.eE+-]+) s")  # the emulator's push event text
 
@@ -55,7 +56,7 @@ def footsteps(truth: dict[str, np.ndarray], config) -> list[dict]:
 def _heading_velocity(truth: dict[str, np.ndarray], window_s: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
     """CoM forward velocity in the heading frame, averaged over `window_s` (s) to remove the sway."""
     time = truth["hw_time"]
-    yaw = yaw_rad(quat_to_matrix(truth["base_quat_xyzw"]))
+    yaw = yaw_of(quat_to_matrix(truth["base_quat_xyzw"]))
     forward = np.cos(yaw) * truth["com_velocity"][:, 0] + np.sin(yaw) * truth["com_velocity"][:, 1]
     if time.size < 2:
         return time, forward

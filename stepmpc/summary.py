@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .model import yaw_of
+
 SETTLE_S = 2.0  # s after a walking command starts before its velocity tracking is measured
 
 
@@ -53,10 +55,6 @@ def tilt_deg(rotation: np.ndarray) -> np.ndarray:
 def pitch_deg(rotation: np.ndarray) -> np.ndarray:
     """Torso pitch (roll-pitch-yaw convention), degrees, positive nose down."""
     return np.degrees(np.arcsin(np.clip(-rotation[..., 2, 0], -1.0, 1.0)))
-
-
-def yaw_rad(rotation: np.ndarray) -> np.ndarray:
-    return np.arctan2(rotation[..., 1, 0], rotation[..., 0, 0])
 
 
 def swings(time: np.ndarray, contact: np.ndarray, min_swing_s: float = 0.05) -> list[tuple[int, int, float]]:
@@ -142,7 +140,7 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
     window = forward_window(time, commanded)
     if window.sum() > 1:
         idx = np.flatnonzero(window)
-        heading = yaw_rad(rotation[idx[0]])
+        heading = yaw_of(rotation[idx[0]])
         direction = np.array([np.cos(heading), np.sin(heading)])
         span = time[idx[-1]] - time[idx[0]]
         mean_forward = float(direction @ (com[idx[-1], :2] - com[idx[0], :2]) / span)
