@@ -20,9 +20,9 @@ torso orientation, swing foot, wrench near the reference, posture, small |qdd|^2
                     is free to roll about its own x axis, so the roll row is left out
     wrench cone     eq. (12) and (13) in the foot frame, per foot; a swing foot's wrench is 0.
 
-Every matrix has a fixed pattern, its structural non-zeros (`_structure`): OSQP is set up once and
-then only `update`d, warm started from the previous solution. Units SI; world frame x forward, y left, z up; q and v in
-Pinocchio's convention (see `stepmpc.model`).
+Every matrix has a fixed pattern, its structural non-zeros (`_structure`): OSQP is set up once
+and then only `update`d, warm started from the previous solution. Units SI; world frame x
+forward, y left, z up; q and v in Pinocchio's convention (see `stepmpc.model`).
 """
 
 from __future__ import annotations
@@ -216,7 +216,7 @@ class TaskSpaceController:
         a[:nv, :nv] = branch | branch.T  # floating-base and torque rows: H (nv = 6 + n_joints rows)
         both_axes = np.kron(np.eye(2), np.ones((3, 3))) > 0  # blockdiag(R^T, R^T)
         for side in SIDES:
-            sole_dofs = moves[self.model.model.frames[self.model.feet[side].sole].parentJoint]
+            sole_dofs = moves[model.frames[self.model.feet[side].sole].parentJoint]
             cols = self.cols_wrench[side]
             a[:nv, cols] = sole_dofs[:, None]  # -J_c^T
             a[self.rows_contact[side], :nv] = sole_dofs  # S_F R^T J_c

@@ -54,6 +54,8 @@ def pin_to_cpu(cpu: int | None) -> None:
     on a robot computer the controller gets a core of its own the same way."""
     if cpu is None:
         return
+    if not hasattr(os, "sched_setaffinity"):
+        raise ConfigError("command line", "--cpu", "CPU affinity is not available on this platform")
     allowed = sorted(os.sched_getaffinity(0))
     if cpu not in allowed:
         raise ConfigError("command line", "--cpu", f"CPU {cpu} is not available to this process (allowed: {allowed})")

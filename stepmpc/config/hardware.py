@@ -69,6 +69,12 @@ class Link:
             raise ValueError("in peer mode the hardware side needs a listen endpoint")
 
 
+def _divides(slow: float, fast: float) -> bool:
+    """Whether rate `fast` is an integer multiple (>= 1) of rate `slow`."""
+    ratio = fast / slow
+    return ratio >= 1.0 and abs(ratio - round(ratio)) <= 1e-9
+
+
 @dataclass(frozen=True)
 class HardwareConfig:
     physics_rate: float = field(metadata=check(ge=200.0, le=10000.0, unit="Hz"))
@@ -100,12 +106,10 @@ class HardwareConfig:
         return 1.0 / self.tick_rate
 
     def validate(self) -> None:
-        ratio = self.physics_rate / self.tick_rate
-        if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
+        if not _divides(self.tick_rate, self.physics_rate):
             raise ValueError(f"physics_rate {self.physics_rate} Hz must be an integer multiple of tick_rate "
                              f"{self.tick_rate} Hz")
-        every = self.tick_rate / self.telemetry_rate
-        if every < 1.0 or abs(every - round(every)) > 1e-9:
+        if not _divides(self.telemetry_rate, self.tick_rate):
             raise ValueError(f"telemetry_rate {self.telemetry_rate} Hz must divide tick_rate {self.tick_rate} Hz")
         if self.watchdog_timeout < 2.0 / self.tick_rate:
             raise ValueError(f"watchdog_timeout {self.watchdog_timeout} s must span at least two ticks")
