@@ -1,4 +1,4 @@
-"""Commands `stepmpc codegen [--check]`, `stepmpc build [--target ...]`, `stepmpc bench lmpc`."""
+"""Commands `stepmpc codegen [--check]` and `stepmpc build [--target ...]`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from stepmpc.cli import bench_subparsers, print_json
 from stepmpc.config import load_config
 
 
@@ -20,11 +19,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build = subparsers.add_parser("build", help="build the generated C with CMake")
     build.add_argument("--target", choices=("native", "aarch64"), default="native")
     build.set_defaults(func=run_build)
-
-    lmpc = bench_subparsers(subparsers).add_parser("lmpc", help="time the generated LMPC against references")
-    lmpc.add_argument("--json", action="store_true", help="print one JSON object (the only output form)")
-    lmpc.add_argument("--problems", type=int, default=1000, help="problems in the sequence (>= 1000)")
-    lmpc.set_defaults(func=run_bench)
 
 
 def run_codegen(args) -> int:
@@ -53,14 +47,4 @@ def run_build(args) -> int:
         print(f"stepmpc build: {err}", file=sys.stderr)
         return 1
     print(f"stepmpc build: {args.target} library and lmpc_test in {out}")
-    return 0
-
-
-def run_bench(args) -> int:
-    from .bench import run
-
-    if args.problems < 1000:
-        print("stepmpc bench lmpc: --problems must be >= 1000", file=sys.stderr)
-        return 2
-    print_json(run(load_config(args.config), args.problems))
     return 0

@@ -6,7 +6,7 @@ The QP, in OSQP's standard form::
     subject to  l <= A z <= u
 
 with decision vector z = [x_1 .. x_N, u~_0 .. u~_{N-1}, delta_c_1, delta_c_2] and the parameter
-vector p laid out by `stepmpc.runtime.lmpc_layout` (x_t, u_t, x_ref, eta, Ts, plane, nominal
+vector p laid out by `stepmpc.lmpc_abi` (x_t, u_t, x_ref, eta, Ts, plane, nominal
 steps, foot yaw, foot lengths). x_0 = x_t is substituted (eq. (1), last line).
 
 Scaled inputs: the QP's input variables are u~_k = S^-1 u_k with S = diag(M g (x3), M g l_s (x3)),
@@ -78,7 +78,7 @@ import numpy as np
 
 from stepmpc.config.lmpc import LmpcConfig
 from stepmpc.model import GRAVITY
-from stepmpc.runtime.lmpc_layout import N_INPUT, N_STATE, decision_blocks, parameter_blocks, size
+from stepmpc.lmpc_abi import N_INPUT, N_STATE, decision_blocks, parameter_blocks, size
 
 OSQP_INFINITY = 1e30  # OSQP_INFTY: a bound this large is no bound
 INPUT_MOMENT_ARM = 0.05  # m, moment scale of the input scaling S (module docstring)

@@ -30,7 +30,7 @@ MANIFEST = "manifest.json"
 PREFIX = "stepmpc_lmpc"
 # Every source whose content shapes the output; editing one makes generated/ stale.
 SOURCES = [
-    "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "runtime/lmpc_layout.py",
+    "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "core/lmpc_abi.py",
     "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c",
     "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake",
 ]
@@ -102,7 +102,7 @@ def setup_parameters(config: Config, body) -> np.ndarray:
     """The problem OSQP is set up with: standing at the nominal CoM height, walking forward at
     0.3 m/s, one step at stage N/2 on flat ground. OSQP keeps the Ruiz scaling computed here for
     every later update, so it must be a representative problem, not an arbitrary one."""
-    from stepmpc.runtime.lmpc_layout import parameter_blocks, size
+    from stepmpc.lmpc_abi import parameter_blocks, size
 
     n = config.lmpc.horizon
     blocks = parameter_blocks(n)
@@ -124,7 +124,7 @@ def setup_parameters(config: Config, body) -> np.ndarray:
 
 
 def _dims_header(fn, horizon: int, rho: float, record: dict) -> str:
-    from stepmpc.runtime.lmpc_layout import N_INPUT, N_STATE, decision_blocks, parameter_blocks
+    from stepmpc.lmpc_abi import N_INPUT, N_STATE, decision_blocks, parameter_blocks
 
     lines = [
         "/* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).",

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stepmpc.model import GRAVITY
-from stepmpc.runtime.lmpc import LmpcParameters
+from stepmpc.lmpc_abi import LmpcParameters
 
 
 @dataclass(frozen=True)

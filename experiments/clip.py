@@ -72,9 +72,9 @@ def render_clip(session_dir: Path, config, out_path: Path | None = None, terrain
     import pybullet
     from PIL import Image, ImageDraw
 
-    from stepmpc.plots import footsteps
+    from stepmpc.app.plots import footsteps
     from stepmpc.sim.body import PybulletBody
-    from stepmpc.sim.log import read_log
+    from stepmpc.session_log import read_log
     from stepmpc.sim.terrain import load_terrain
 
     from .metrics import sole_midpoints

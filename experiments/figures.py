@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stepmpc.plots import _pyplot, footsteps
-from stepmpc.summary import pitch_deg, quat_to_matrix
+from stepmpc.app.plots import _pyplot, footsteps
+from stepmpc.app.summary import pitch_deg, quat_to_matrix
 
 from .metrics import push_interval
 
@@ -23,7 +23,7 @@ COLOURS = {"lmpc": "tab:blue", "cp-unbounded": "tab:orange", "cp-bounded": "tab:
 
 def _load(session_dir: Path):
     """(emulator log or None, runtime log dict or None) of a session directory."""
-    from stepmpc.sim.log import read_log
+    from stepmpc.session_log import read_log
 
     session_dir = Path(session_dir)
     log = read_log(session_dir / "emulator.npz") if (session_dir / "emulator.npz").exists() else None

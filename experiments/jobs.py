@@ -65,7 +65,7 @@ def session_overrides(params: dict) -> list[str]:
 def run_push_job(job: Job, out_dir: Path) -> dict:
     """Campaign worker: run one push session, return its figures (experiments.metrics)."""
     from stepmpc.config import load_config
-    from stepmpc.session import run_session
+    from stepmpc.app.session import run_session
 
     from .metrics import session_metrics
     from .pushes import write_push_scenario

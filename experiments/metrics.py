@@ -3,7 +3,7 @@
 All from the ground truth except the planned step (the runtime's log). Units SI: distances in m,
 times in s, angles in degrees (`_deg`); world frame x forward, y left, z up.
 
-    survived, fall_time, fall_reason   the emulator's verdict (stepmpc.summary, the log's meta)
+    survived, fall_time, fall_reason   the emulator's verdict (stepmpc.app.summary, the log's meta)
     max_pitch_deg              largest |torso pitch| over the session
     largest_step_m             largest horizontal distance from the stance sole (midpoint of heel
                                and toe) to the new sole at a touchdown after the push started
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.model import SIDES, RobotModel
-from stepmpc.plots import footsteps
-from stepmpc.summary import pitch_deg, quat_to_matrix
+from stepmpc.app.plots import footsteps
+from stepmpc.app.summary import pitch_deg, quat_to_matrix
 
 REST_WINDOW_S = 0.5  # s of stillness at the end of a session that count as "at rest"
 
@@ -63,7 +63,7 @@ def step_lengths(truth: dict[str, np.ndarray], steps: list[dict], model: RobotMo
 
 def session_metrics(session_dir: Path, config) -> dict:
     """The figures of the module docstring for one session directory."""
-    from stepmpc.sim.log import read_log
+    from stepmpc.session_log import read_log
 
     session_dir = Path(session_dir)
     summary = json.loads((session_dir / "summary.json").read_text())

@@ -32,7 +32,7 @@ from .manifest import markdown_table, write_manifest
 TABLE_HEADERS = ["controller", "AGF", "survived", "fall time [s]", "largest amplitude crossed [m]",
                  "slope error RMS [deg]", "slope error max [deg]", "touchdowns", "mean forward velocity [m/s]",
                  "velocity RMS error [m/s]", "mean swing time [s]"]
-SESSION_FIGURE = "terrain.png"  # the session's Fig. 3-style plot (stepmpc.plots)
+SESSION_FIGURE = "terrain.png"  # the session's Fig. 3-style plot (stepmpc.app.plots)
 
 
 def wavefield_job(controller: str, agf: str, seed: int, scenario: str, sim_duration: float | None,
@@ -63,10 +63,10 @@ def stride_velocity_error(time: np.ndarray, com: np.ndarray, commanded: np.ndarr
 def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     """Campaign worker: run one wave-field session, return its figures (module docstring)."""
     from stepmpc.config import load_config
-    from stepmpc.session import run_session
-    from stepmpc.sim.log import read_log
+    from stepmpc.app.session import run_session
+    from stepmpc.session_log import read_log
     from stepmpc.model import yaw_of
-    from stepmpc.summary import forward_window, quat_to_matrix, swings
+    from stepmpc.app.summary import forward_window, quat_to_matrix, swings
 
     p = job.params
     overrides = session_overrides(p)

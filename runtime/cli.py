@@ -1,14 +1,12 @@
-"""Commands `stepmpc runtime` (the controller process on the Zenoh link) and
-`stepmpc bench controller` (its per-tick compute, in-process)."""
+"""Command `stepmpc runtime`: the controller process on the Zenoh link."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
-import sys
 
-from stepmpc.cli import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
+from stepmpc.commandline import add_cpu_argument, pin_to_cpu
 from stepmpc.config import ConfigError, load_config
 from stepmpc.messages import VelocityCommand
 
@@ -31,15 +29,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     runtime.add_argument("--lmpc-thread", action="store_true",
                          help="solve the LMPC on a worker thread beside the tick, as on the robot (for realtime "
                          "hardware; default: inside the tick, deterministic)")
+    runtime.add_argument("--lmpc-library", metavar="PATH", default=None,
+                         help="the LMPC's shared library (default: the one `stepmpc build` built from generated/)")
     add_cpu_argument(runtime)
     runtime.set_defaults(func=run_runtime)
-
-    bench = bench_subparsers(subparsers).add_parser(
-        "controller", help="time Controller.step (estimator, gait, LMPC, TSC) against the emulator, lockstep")
-    bench.add_argument("--scenario", default="walk", help="scenario name in config/scenarios (default: walk)")
-    bench.add_argument("--seconds", type=float, default=10.0, help="simulated time, s (default: 10)")
-    bench.add_argument("--strategy", choices=STRATEGIES, default="cp-bounded", help="stepping strategy")
-    bench.set_defaults(func=run_bench)
 
 
 def fixed_velocity(args) -> VelocityCommand | None:
@@ -62,17 +55,7 @@ def run_runtime(args) -> int:
     pin_to_cpu(args.cpu)
     print(f"stepmpc runtime: controller {args.controller}, velocity "
           f"{'from the command key' if velocity is None else velocity}", flush=True)
-    stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread)
+    stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
     return 1 if stats.disarmed_unhealthy else 0
-
-
-def run_bench(args) -> int:
-    from .bench import run
-
-    if not args.seconds > 0.0:
-        print(f"stepmpc bench controller: --seconds must be > 0 (got {args.seconds})", file=sys.stderr)
-        return 2
-    print_json(run(load_config(args.config), args.scenario, args.seconds, args.strategy))
-    return 0

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -64,9 +65,11 @@ class ControllerCounters:
 
 class Controller:
     """The walking controller. `config` needs the robot, tsc, estimator and gait sections;
-    `strategy` is one of STRATEGIES."""
+    `strategy` is one of STRATEGIES; `lmpc_library`: the LMPC's shared library (default: the one
+    built from the current generated tree, see `stepmpc.lmpc_library`)."""
 
-    def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False):
+    def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False,
+                 lmpc_library: Path | None = None):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         self.strategy = strategy
@@ -86,7 +89,7 @@ class Controller:
         self.step_width = float(soles["left"][1] - soles["right"][1])
         foot = config.robot.foot
         self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
-        self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length)
+        self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length, lmpc_library)
                         if strategy == "lmpc" else None)
         self._worker = PlanWorker(self.planner.solver) if lmpc_thread and self.planner is not None else None
         self._walk_sequence = 0  # counts walking sequences: a plan solved for an ended one is dropped

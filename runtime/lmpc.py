@@ -1,6 +1,6 @@
 """The LMPC solver for the runtime: a thin ctypes binding to the generated C (no casadi here).
 
-    solver = LmpcSolver()                 # builds generated/ with CMake if needed, loads the .so
+    solver = LmpcSolver(library_path)     # loads the .so that `stepmpc build` built
     solution = solver.solve(params)       # LmpcParameters -> LmpcSolution, every control tick
 
 Buffers are bound once: `solve` packs the parameters straight into the C workspace, makes one
@@ -17,124 +17,25 @@ m (N m, about c)], both in the world frame (Ding et al. 2022, eq. (3)).
 from __future__ import annotations
 
 import ctypes
-import enum
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .lmpc_layout import N_INPUT, N_STATE, parameter_blocks, size
-
-
-class LmpcStatus(enum.IntEnum):
-    """Outcome of a solve (same values as stepmpc_lmpc_status in the C header)."""
-
-    UNSOLVED = 0            # nothing solved yet
-    SOLVED = 1              # converged: use the plan
-    SOLVED_INACCURATE = 2   # loosely converged: usable, log it
-    MAX_ITER = 3            # iteration cap hit: not a solution, keep the previous plan
-    INFEASIBLE = 4          # primal infeasible: keep the previous plan
-    DUAL_INFEASIBLE = 5     # unbounded (cannot happen with positive weights)
-    INVALID_PARAMETERS = 6  # refused by the C side's own checks
-    SOLVER_ERROR = 7        # OSQP refused the data
-
-    @property
-    def usable(self) -> bool:
-        return self in (LmpcStatus.SOLVED, LmpcStatus.SOLVED_INACCURATE)
-
-
-@dataclass
-class LmpcParameters:
-    """One LMPC problem (Ding et al. 2022, sec. II); N is the generated horizon.
-
-    x_t (15): current state, as in the module docstring.
-    u_t (6): current wrench, the linearisation point of eqs. (5)-(7) (N, N m; world).
-    x_ref (N, 15): reference states for k = 1..N.
-    eta (N): gait schedule, eta[k] = 1 if a step is taken at stage k = 0..N-1 (eq. (8)); at most
-        two ones. The first one places step 1 (c_t + delta_c_1), the second step 2 (c_t + delta_c_2).
-    ts: prediction step Ts, s (the adaptive gait frequency scales it, eq. (15)).
-    plane_normal (3), plane_offset: terrain plane A_P c = b_P with A_P = plane_normal^T (any
-        scale; normalised inside), eq. (9); also the contact normal of the cone, eq. (12). Must not
-        be steeper than 60 degrees (normal_z^2 > normal^2 / 4).
-    nominal_steps (2, 3): nominal world positions of step 1 and step 2 (footstep regulariser), m.
-    foot_yaw (3): world yaw of the stance foot (rad): the current foot, the foot placed at step 1,
-        the foot placed at step 2 (per step; the cone of stage k uses the foot standing at k).
-    heel_length, toe_length: l_h, l_t of the line foot, m (0 and 0: point foot), eq. (12).
-    """
-
-    x_t: np.ndarray
-    u_t: np.ndarray
-    x_ref: np.ndarray
-    eta: np.ndarray
-    ts: float
-    plane_normal: np.ndarray
-    plane_offset: float
-    nominal_steps: np.ndarray
-    foot_yaw: np.ndarray
-    heel_length: float
-    toe_length: float
-
-    def pack(self, horizon: int, out: np.ndarray | None = None) -> np.ndarray:
-        """The parameter vector of `lmpc_layout`, validated; written into `out` if given."""
-        blocks = parameter_blocks(horizon)
-        out = np.empty(size(blocks)) if out is None else out
-        values = (self.x_t, self.u_t, self.x_ref, self.eta, self.ts, self.plane_normal, self.plane_offset,
-                  self.nominal_steps, self.foot_yaw, (self.heel_length, self.toe_length))
-        for block, value in zip(blocks.values(), values):
-            shape = np.shape(value)
-            if shape != block.shape and not (shape == () and block.shape == (1,)):
-                raise ValueError(f"LMPC parameter {block.name}: shape {shape}, expected {block.shape}")
-            out[block.slice] = np.ravel(value)
-        if not np.isfinite(out).all():
-            bad = [b.name for b in blocks.values() if not np.isfinite(out[b.slice]).all()]
-            raise ValueError(f"LMPC parameter {', '.join(bad)}: not finite")
-        _check_ranges(out, blocks)
-        return out
-
-
-def _check_ranges(p: np.ndarray, blocks) -> None:
-    eta = p[blocks["eta"].slice]
-    steps = int((eta == 1.0).sum())
-    if steps + int((eta == 0.0).sum()) != eta.size or steps > 2:
-        raise ValueError(f"LMPC parameter eta: must be 0/1 with at most two steps (got {eta.tolist()})")
-    if not p[blocks["ts"].offset] > 0.0:
-        raise ValueError(f"LMPC parameter ts: must be > 0 s (got {p[blocks['ts'].offset]})")
-    normal = p[blocks["plane_normal"].slice]
-    if not normal[2] * normal[2] > 0.25 * float(normal @ normal):
-        raise ValueError(f"LMPC parameter plane_normal: zero or steeper than 60 degrees ({normal.tolist()})")
-    lengths = p[blocks["foot_lengths"].slice]
-    if lengths[0] < 0.0 or lengths[1] < 0.0:
-        raise ValueError(f"LMPC parameter heel_length/toe_length: must be >= 0 m (got {lengths.tolist()})")
-
-
-@dataclass(frozen=True)
-class LmpcSolution:
-    """The solved plan. x (N+1, 15): x_0 = x_t, then the predicted states; u (N, 6): u_0..u_{N-1};
-    step1, step2 (3): c_t + delta_c_1, c_t + delta_c_2, world, m; delta_c_1, delta_c_2 (3), m.
-    Arrays are the last successful solve's when status is not usable."""
-
-    status: LmpcStatus
-    iterations: int
-    solve_time_s: float     # fill + solve inside C, s
-    objective: float
-    x: np.ndarray
-    u: np.ndarray
-    step1: np.ndarray
-    step2: np.ndarray
-    delta_c_1: np.ndarray
-    delta_c_2: np.ndarray
+from stepmpc.lmpc_abi import (N_INPUT, N_STATE, LmpcParameters, LmpcSolution, LmpcStatus, check_parameter_ranges,
+                              parameter_blocks, size)
+from stepmpc.lmpc_library import current_library
 
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
 class LmpcSolver:
-    """The generated LMPC, loaded from its shared library (built first if missing or stale)."""
+    """The generated LMPC, loaded from its shared library: `library_path`, or the one built from
+    the current generated tree (`stepmpc.lmpc_library.current_library`: `stepmpc build` builds
+    it; LibraryNotBuilt says so when it is missing or stale)."""
 
-    def __init__(self, generated: Path | None = None, build_root: Path | None = None):
-        from stepmpc.codegen.build import shared_library
-
-        self.library_path = shared_library("native", generated, build_root)
+    def __init__(self, library_path: Path | None = None):
+        self.library_path = Path(library_path) if library_path is not None else current_library()
         lib = ctypes.CDLL(str(self.library_path))
         lib.stepmpc_lmpc_dimension.restype = ctypes.c_int
         lib.stepmpc_lmpc_workspace_size.restype = ctypes.c_ulong
@@ -143,7 +44,7 @@ class LmpcSolver:
         dims = [lib.stepmpc_lmpc_dimension(i) for i in range(6)]
         self.horizon, self.n_parameters, self.n_variables, self.n_constraints, self.nnz_p, self.nnz_a = dims
         if self.n_parameters != size(parameter_blocks(self.horizon)):
-            raise RuntimeError(f"{self.library_path} does not match lmpc_layout: regenerate")
+            raise RuntimeError(f"{self.library_path} does not match stepmpc.lmpc_abi: regenerate")
         self._lib = lib
         self._blocks = parameter_blocks(self.horizon)
         self._ws = ctypes.create_string_buffer(lib.stepmpc_lmpc_workspace_size())
@@ -186,7 +87,7 @@ class LmpcSolver:
         return self._run()
 
     def solve_vector(self, p: np.ndarray) -> LmpcSolution:
-        """As `solve`, from a packed parameter vector (lmpc_layout order)."""
+        """As `solve`, from a packed parameter vector (stepmpc.lmpc_abi order)."""
         self._load_vector(p)
         return self._run()
 
@@ -200,7 +101,7 @@ class LmpcSolver:
 
     def qp_solution(self) -> np.ndarray:
         """The last QP solution in the QP's own (scaled) variables, for parity checks; the
-        physical plan is `z_scale * qp_solution()` (see lmpc_layout)."""
+        physical plan is `z_scale * qp_solution()` (see stepmpc.lmpc_abi)."""
         return self._z.copy()
 
     def srb_dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -234,7 +135,7 @@ class LmpcSolver:
         if not np.isfinite(p).all():
             names = [b.name for b in blocks.values() if not np.isfinite(p[b.slice]).all()]
             raise ValueError(f"LMPC parameter {', '.join(names)}: not finite")
-        _check_ranges(p, blocks)
+        check_parameter_ranges(p, blocks)
         self._p[:] = p
 
     def _run(self) -> LmpcSolution:

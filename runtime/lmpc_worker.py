@@ -16,7 +16,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from .lmpc import LmpcParameters, LmpcSolution, LmpcSolver
+from stepmpc.lmpc_abi import LmpcParameters, LmpcSolution
+
+from .lmpc import LmpcSolver
 
 
 @dataclass(frozen=True)

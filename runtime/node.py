@@ -46,9 +46,9 @@ class RuntimeNode:
 
     def __init__(self, config, strategy: str, connect: list[str] | None = None,
                  velocity: VelocityCommand | None = None, idle_timeout: float = 3.0,
-                 max_consecutive_failures: int = 50, lmpc_thread: bool = False):
+                 max_consecutive_failures: int = 50, lmpc_thread: bool = False, lmpc_library=None):
         self.config = config
-        self.controller = Controller(config, strategy, lmpc_thread)
+        self.controller = Controller(config, strategy, lmpc_thread, lmpc_library)
         self.client = HardwareClient(config.hardware.link, connect)
         self.fixed_velocity = velocity
         self.idle_timeout = idle_timeout
@@ -162,10 +162,11 @@ def terrain_arrays(history) -> dict[str, np.ndarray]:
             "terrain/slope": np.array([h.slope for h in history], dtype=float)}
 
 
-def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False) -> RuntimeStats:
+def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False,
+          lmpc_library=None) -> RuntimeStats:
     """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`;
-    `lmpc_thread`: the LMPC on a worker thread (see `Controller`)."""
-    node = RuntimeNode(config, strategy, connect, velocity, lmpc_thread=lmpc_thread)
+    `lmpc_thread`: the LMPC on a worker thread; `lmpc_library`: its shared library (see `Controller`)."""
+    node = RuntimeNode(config, strategy, connect, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library)
     previous = {sig: signal.signal(sig, node.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = node.run()

@@ -22,14 +22,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from stepmpc.config.lmpc import LmpcConfig
 from stepmpc.model import GRAVITY
+from stepmpc.lmpc_abi import LmpcParameters, LmpcSolution
 
-from .lmpc import LmpcParameters, LmpcSolution, LmpcSolver
+from .lmpc import LmpcSolver
 from .stepping import heading_matrix
 from .terrain import TerrainPlane
 
@@ -68,12 +70,13 @@ def lipm_reference(com, com_velocity, stance, eta, ts: float, steps, height: flo
 
 
 class LmpcPlanner:
-    def __init__(self, cfg: LmpcConfig, mass: float, heel_length: float, toe_length: float):
+    def __init__(self, cfg: LmpcConfig, mass: float, heel_length: float, toe_length: float,
+                 library_path: Path | None = None):
         self.cfg = cfg
         self.mass = mass
         self.heel_length = heel_length
         self.toe_length = toe_length
-        self.solver = LmpcSolver()
+        self.solver = LmpcSolver(library_path)
         self.horizon = self.solver.horizon
         self.plan: LmpcSolution | None = None
         self.plan_time = 0.0

@@ -25,14 +25,10 @@ import numpy as np
 
 from stepmpc.link import free_tcp_endpoint, open_session, subscribe
 from stepmpc.messages import JointCommand, SensorPacket, wire_size
+from stepmpc.stats import median_p99
 
 PING, PONG, STOP = "stepmpc/bench/ping", "stepmpc/bench/pong", "stepmpc/bench/stop"
 READY = "ready"
-
-
-def _stats(samples_s: list[float]) -> dict:
-    us = np.array(samples_s) * 1e6
-    return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99))}
 
 
 def _echo_zenoh(endpoint: str, low_latency: bool) -> None:
@@ -146,7 +142,7 @@ def lockstep_rtf(config, config_dir: str | None, seconds: float) -> float:
     from stepmpc.link import HardwareClient
 
     endpoint = free_tcp_endpoint()
-    cmd = [sys.executable, "-m", "stepmpc.cli"] + (["--config", config_dir] if config_dir else []) + [
+    cmd = [sys.executable, "-m", "stepmpc.app.cli"] + (["--config", config_dir] if config_dir else []) + [
         "sim", "--scenario", "stand", "--duration", str(seconds), "--listen", endpoint, "--log", os.devnull]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     client = HardwareClient(config.hardware.link, connect=[endpoint])
@@ -168,7 +164,7 @@ def lockstep_rtf(config, config_dir: str | None, seconds: float) -> float:
 def run(config, samples: int, seconds: float, config_dir: str | None = None) -> dict:
     payload = bytes(wire_size(SensorPacket))
     zenoh_times, socket_times = round_trips(payload, samples, config.hardware.link.low_latency)
-    zenoh, tcp = _stats(zenoh_times), _stats(socket_times)
+    zenoh, tcp = median_p99(zenoh_times, 1e6), median_p99(socket_times, 1e6)
     return {"payload_bytes": len(payload), "samples": samples, "rtt_us": zenoh, "socket_rtt_us": tcp,
             "rtt_vs_socket": zenoh["median"] / tcp["median"], "physics_steps_per_s": physics_steps_per_s(config),
             "zenoh_low_latency": config.hardware.link.low_latency, "physics_rate_hz": config.hardware.physics_rate, "tick_rate_hz": config.hardware.tick_rate,

@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from stepmpc.cli import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
+from stepmpc.commandline import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 
 

@@ -32,7 +32,7 @@ from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, 
                               MessageError, decode)
 
 from .emulator import Emulator
-from .log import SessionRecorder
+from stepmpc.session_log import SessionRecorder
 
 REPUBLISH_PERIOD = 0.05  # s, re-publication of the pending sensor packet while waiting
 ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before giving up

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash c8b124879a857cdbcaa8649964ab57301ec593d49b198d715739a18ae4ae2a97. */
+ * Input hash 02f355d3aaa18c4fa97bb5a49236ce82161c75097416c793e396c9aae99b5ef0. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -4,7 +4,7 @@ import shutil
 
 import pytest
 
-from stepmpc.cli import main
+from stepmpc.app.cli import main
 from stepmpc.codegen import pipeline
 from stepmpc.config import REPO_ROOT, load_config
 
@@ -42,19 +42,21 @@ def test_hand_edit_is_detected(tmp_path):
 
 
 def test_binding_rebuilds_when_generated_changes(tmp_path, problems):
-    """LmpcSolver builds a missing library, and rebuilds (and reloads) after a regeneration."""
+    """`shared_library` builds a missing library and rebuilds after a regeneration; LmpcSolver
+    loads the new one."""
+    from stepmpc.codegen.build import shared_library
     from stepmpc.runtime.lmpc import LmpcSolver
 
     config_dir = tmp_path / "config"
     shutil.copytree(REPO_ROOT / "config", config_dir)
     out, build_root = tmp_path / "generated", tmp_path / "build"
     pipeline.generate(load_config(config_dir), out)
-    before = LmpcSolver(out, build_root)
+    before = LmpcSolver(shared_library("native", out, build_root))
     first = before.solve(problems[3])
     robot = config_dir / "robot.toml"
     robot.write_text(robot.read_text().replace("mass = 8.52", "mass = 12.52", 1))
     pipeline.generate(load_config(config_dir), out)
-    after = LmpcSolver(out, build_root)
+    after = LmpcSolver(shared_library("native", out, build_root))
     assert after.library_path != before.library_path
     second = after.solve(problems[3])
     assert first.status.usable and second.status.usable

@@ -6,7 +6,7 @@ import pytest
 
 from stepmpc.codegen.formulation import foot_rotation
 from stepmpc.codegen.reference import ProxsuiteSolver, PythonLmpc
-from stepmpc.runtime.lmpc import LmpcStatus
+from stepmpc.lmpc_abi import LmpcStatus
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +65,7 @@ def test_embedded_vs_proxsuite(solved, functions, config):
 
 
 def _plan(p, sol, horizon):
-    from stepmpc.runtime.lmpc_layout import parameter_blocks
+    from stepmpc.lmpc_abi import parameter_blocks
 
     b = parameter_blocks(horizon)
     return {name: p[block.slice].reshape(block.shape) for name, block in b.items()}

@@ -91,7 +91,7 @@ def test_unknown_section_name():
 
 
 def test_cli_reports_config_error(config_copy, capsys):
-    from stepmpc.cli import main
+    from stepmpc.app.cli import main
 
     _edit(config_copy / "robot.toml", "mass = 8.52", "mass = -8.52")
     assert main(["--config", str(config_copy), "config", "show"]) == 2
@@ -128,7 +128,7 @@ def test_cli_set_reaches_the_environment_for_child_processes(monkeypatch, capsys
     import json
     import os
 
-    from stepmpc.cli import main
+    from stepmpc.app.cli import main
     from stepmpc.config import OVERRIDES_ENV
 
     monkeypatch.setenv(OVERRIDES_ENV, "[]")  # restored after the test

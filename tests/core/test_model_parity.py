@@ -90,7 +90,7 @@ def test_line_foot_contact_points_lie_on_foot_x_axis(robot, robot_model):
 
 
 def test_model_command_reports_agreement(capsys):
-    from stepmpc.cli import main
+    from stepmpc.app.cli import main
 
     assert main(["model"]) == 0
     out = capsys.readouterr().out

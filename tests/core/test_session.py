@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from stepmpc.cli import pin_to_cpu
+from stepmpc.commandline import pin_to_cpu
 from stepmpc.config import ConfigError, load_config
-from stepmpc.session import run_session
+from stepmpc.app.session import run_session
 
 CONTROLLER = "lmpc"  # the paper's controller, the sessions' default; the baselines: tests/experiments
 

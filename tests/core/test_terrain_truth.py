@@ -1,5 +1,5 @@
 """The scenario terrain's true slope and amplitude, and the summary's comparison of the runtime's
-slope estimates with it (stepmpc.config.scenario, stepmpc.summary)."""
+slope estimates with it (stepmpc.config.scenario, stepmpc.app.summary)."""
 
 import math
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from stepmpc.config.scenario import load_scenario
-from stepmpc.summary import terrain_slope_errors
+from stepmpc.app.summary import terrain_slope_errors
 
 
 def test_the_slope_scenario_rises_8_degrees_after_its_start():

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from stepmpc.cli import build_parser
+from stepmpc.app.cli import build_parser
 from stepmpc.experiments.manifest import markdown_table, write_manifest
 from stepmpc.experiments.report import write_report
 

@@ -8,7 +8,7 @@ import pytest
 
 from stepmpc.config.scenario import load_scenario
 from stepmpc.runtime.node import terrain_arrays
-from stepmpc.summary import terrain_slope_errors
+from stepmpc.app.summary import terrain_slope_errors
 
 from runtime_closed_loop import run
 

@@ -48,7 +48,7 @@ class SimProcess:
     def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None):
         self.endpoint = free_tcp_endpoint()
         self.config = load_config(config_dir)
-        cmd = [sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
+        cmd = [sys.executable, "-m", "stepmpc.app.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
                "--listen", self.endpoint, *args]
         # cwd: a default session log lands in the test's directory, not the repository.
         self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -7,7 +7,7 @@ import numpy as np
 
 from stepmpc.link import subscribe
 from stepmpc.messages import HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode
-from stepmpc.sim.log import read_log
+from stepmpc.session_log import read_log
 
 from .conftest import edited_config_dir, stand_command
 
@@ -181,7 +181,7 @@ def test_through_a_router_in_client_mode(tmp_path, sim_process):
     path = config_dir / "hardware.toml"
     text = path.read_text().replace('mode = "peer"', 'mode = "client"')
     path.write_text(text.replace('connect = ["tcp/127.0.0.1:7447"]', f'connect = ["{router_endpoint}"]'))
-    router = subprocess.Popen([sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "router",
+    router = subprocess.Popen([sys.executable, "-m", "stepmpc.app.cli", "--config", str(config_dir), "router",
                                "--listen", router_endpoint], stdout=subprocess.PIPE, text=True)
     try:
         assert "listening" in router.stdout.readline()

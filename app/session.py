@@ -6,10 +6,10 @@ key, and stops both cleanly: when the emulator ends the scenario (its duration o
 either process dies, or on Ctrl-C. On two or more CPUs the emulator and the runtime each get a
 CPU of their own (`--cpu`). It then writes into the output directory:
 
-    emulator.npz   the emulator's session log (stepmpc.sim.log)
+    emulator.npz   the emulator's session log (stepmpc.session_log)
     runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
-    summary.json   the figures of stepmpc.summary
-    *.png          plots (stepmpc.plots)
+    summary.json   the figures of stepmpc.app.summary
+    *.png          plots (stepmpc.app.plots)
     sim.out, runtime.out   each process's own output
 """
 
@@ -47,19 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--quiet", action="store_true", help="no progress display")
     session.set_defaults(func=run_session_command)
 
-    from stepmpc.cli import bench_subparsers
-
-    loop = bench_subparsers(subparsers).add_parser(
-        "loop", help="the whole stack in lockstep: real-time factor and the runtime's per-tick compute")
-    loop.add_argument("--json", action="store_true", help="print one JSON object (the only output form)")
-    loop.add_argument("--scenario", default="walk", metavar="NAME", help="scenario (default walk)")
-    loop.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
-    loop.add_argument("--seconds", type=float, default=8.0, help="simulated seconds (default 8)")
-    loop.set_defaults(func=run_bench_loop)
-
 
 def _stepmpc(config_dir: str | None, *args: str) -> list[str]:
-    command = [sys.executable, "-m", "stepmpc.cli"]
+    command = [sys.executable, "-m", "stepmpc.app.cli"]
     if config_dir:
         command += ["--config", str(config_dir)]
     return command + list(args)
@@ -124,11 +114,13 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
                 config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
     """Run one session (see module docstring) and return its summary."""
+    from stepmpc.codegen.build import shared_library
     from stepmpc.config import load_config
     from stepmpc.config.scenario import load_scenario
     from stepmpc.link import free_tcp_endpoint
-    from stepmpc.sim.log import read_log
-    from stepmpc.summary import summarize, write_summary
+    from stepmpc.session_log import read_log
+
+    from .summary import summarize, write_summary
 
     config = load_config(config_dir)
     loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
@@ -145,6 +137,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     if duration is not None:
         sim_args += ["--duration", str(duration)]
     runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz")]
+    if controller == "lmpc":  # the runtime loads the library and never builds it: build it now if stale
+        runtime_args += ["--lmpc-library", str(shared_library("native"))]
     runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     if len(cpus) >= 2:  # a core each: neither process waits for, or is moved off, a core (lockstep too)
@@ -187,7 +181,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
     write_summary(summary, out / "summary.json")
     if plots:
-        from stepmpc.plots import session_plots
+        from .plots import session_plots
 
         session_plots(out, config)
     return summary
@@ -199,27 +193,3 @@ def run_session_command(args) -> int:
                           progress=None if args.quiet else sys.stderr)
     print(json.dumps(summary, indent=2))
     return 0 if summary["survived"] else 1
-
-
-def run_bench_loop(args) -> int:
-    """`stepmpc bench loop`: one lockstep session, its real-time factor and compute figures."""
-    import platform
-    import tempfile
-
-    from stepmpc.cli import print_json
-    from stepmpc.config import load_config
-
-    if not args.seconds > 0:
-        raise ValueError(f"--seconds must be > 0 (got {args.seconds})")
-    hardware = load_config(args.config).hardware
-    with tempfile.TemporaryDirectory() as out:
-        summary = run_session(args.scenario, args.controller, out_dir=Path(out), duration=args.seconds,
-                              config_dir=args.config, plots=False, progress=None)
-    print_json({
-        "scenario": args.scenario, "controller": args.controller, "simulated_s": summary["duration_s"],
-        "survived": summary["survived"], "realtime_factor": summary["realtime_factor"],
-        "runtime_tick_us": summary["runtime_tick_us"], "tsc_us": summary["tsc_us"],
-        "lmpc_solve_us": summary["lmpc_solve_us"], "tick_rate_hz": hardware.tick_rate,
-        "tick_budget_us": 1e6 / hardware.tick_rate, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-    })
-    return 0

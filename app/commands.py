@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from .config import load_config, load_section, to_plain
+from stepmpc.config import load_config, load_section, to_plain
 
 MASS_TOLERANCE_REL = 1e-6
 COM_TOLERANCE_M = 1e-4
@@ -31,8 +31,8 @@ def compare_engines(robot) -> dict:
     axes), joint limits and foot contact points, each from Pinocchio and from PyBullet."""
     import pybullet
 
-    from .model import RobotModel
-    from .sim.body import PybulletBody
+    from stepmpc.model import RobotModel
+    from stepmpc.sim.body import PybulletBody
 
     model = RobotModel(robot)
     q = model.nominal_configuration

@@ -25,16 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from .model import yaw_of
+from stepmpc.model import yaw_of
+from stepmpc.stats import median_p99
 
 SETTLE_S = 2.0  # s after a walking command starts before its velocity tracking is measured
-
-
-def _stats(samples) -> dict[str, float | None]:
-    samples = np.asarray(samples, dtype=float)
-    if samples.size == 0:
-        return {"median": None, "p99": None}
-    return {"median": float(np.median(samples)), "p99": float(np.percentile(samples, 99))}
 
 
 def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -167,9 +161,9 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
                                                          - truth["base_position"][0, 2]))) if time.size else 0.0,
         "final_speed_mps": _final_speed(time, truth["com_velocity"]),
         "steps": len(touchdowns(time, truth["contact"])),
-        "lmpc_solve_us": _stats([]),
-        "tsc_us": _stats([]),
-        "runtime_tick_us": _stats([]),
+        "lmpc_solve_us": median_p99([]),
+        "tsc_us": median_p99([]),
+        "runtime_tick_us": median_p99([]),
         "deadline_misses": int(outcome.get("deadline_misses", 0)),
         "watchdog_trips": int(outcome.get("watchdog_trips", 0)),
         "rejected_packets": int(outcome.get("rejected_messages", 0)),
@@ -198,9 +192,9 @@ def scenario_terrain(meta: dict):
 def _runtime_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], rotation: np.ndarray) -> dict:
     rmeta = json.loads(str(runtime_log["meta"]))
     out = {
-        "lmpc_solve_us": _stats(runtime_log.get("timing/lmpc_solve_us", [])),
-        "tsc_us": _stats(runtime_log.get("timing/tsc_us", [])),
-        "runtime_tick_us": _stats(runtime_log.get("timing/tick_us", [])),
+        "lmpc_solve_us": median_p99(runtime_log.get("timing/lmpc_solve_us", [])),
+        "tsc_us": median_p99(runtime_log.get("timing/tsc_us", [])),
+        "runtime_tick_us": median_p99(runtime_log.get("timing/tick_us", [])),
         "qp_failures": int(rmeta.get("qp_failures", 0)),
         "lmpc_failures": int(rmeta.get("lmpc_failures", 0)),
         "skipped_packets": int(rmeta.get("skipped_packets", 0)),

@@ -23,19 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from stepmpc.codegen import pipeline
+from stepmpc.codegen.build import ensure_built, shared_library
+from stepmpc.codegen.reference import ProxsuiteSolver, PythonLmpc
+from stepmpc.codegen.scenarios import walking_sequence
 from stepmpc.config import Config
-
-from . import pipeline
-from .build import ensure_built
-from .reference import ProxsuiteSolver, PythonLmpc
-from .scenarios import walking_sequence
+from stepmpc.stats import median_p99
 
 KKT_SAMPLES = 50
-
-
-def _stats(values_us) -> dict:
-    values = np.asarray(values_us, float)
-    return {"median": round(float(np.median(values)), 2), "p99": round(float(np.percentile(values, 99)), 2)}
 
 
 def _timed(fn, items) -> tuple[list[float], list]:
@@ -96,7 +91,7 @@ def run(config: Config, problems: int) -> dict:
                                 (foot.heel_length, foot.toe_length))
     vectors = np.array([p.pack(cfg.horizon) for p in sequence])
 
-    solver = LmpcSolver()
+    solver = LmpcSolver(shared_library("native"))
     c_times, c_solutions = _timed(solver.solve, sequence)
     loop = c_loop(vectors, ensure_built("native"))
 
@@ -110,9 +105,9 @@ def run(config: Config, problems: int) -> dict:
     peer_times, _ = _timed(peer.solve_split, splits)
     floor = kkt_floor_us(qps[len(qps) // 2], cfg.osqp.rho, cfg.osqp.sigma)
 
-    c_stats = _stats(c_times)
-    peer_stats = _stats(peer_times)
-    py_stats = _stats(py_times)
+    c_stats = median_p99(c_times, digits=2)
+    peer_stats = median_p99(peer_times, digits=2)
+    py_stats = median_p99(py_times, digits=2)
     iterations = [s.iterations for s in c_solutions]
     statuses = [s.status.name for s in c_solutions]
     return {
@@ -126,7 +121,7 @@ def run(config: Config, problems: int) -> dict:
         "c_loop_us": {"median": round(loop["median_us"], 2), "p99": round(loop["p99_us"], 2)},
         "python_path_us": py_stats,
         "speedup_median": round(py_stats["median"] / c_stats["median"], 2),
-        "iterations": {"median": float(np.median(iterations)), "p99": float(np.percentile(iterations, 99))},
+        "iterations": median_p99(iterations),
         "status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
         "peer_solver": "proxsuite.proxqp.sparse (warm start, eps_abs as OSQP's, eps_rel 0)",
         "peer_solver_us": peer_stats,

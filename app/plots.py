@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import yaw_of
+from stepmpc.model import yaw_of
 from .summary import pitch_deg, quat_to_matrix, scenario_terrain, swings
 
 _PUSH_EVENT = re.compile(r"push .* for ([0-9.eE+-]+) s")  # the emulator's push event text
@@ -39,7 +39,7 @@ def _pyplot():
 def footsteps(truth: dict[str, np.ndarray], config) -> list[dict]:
     """Touchdowns from the ground truth: time (s), side, swing time (s), heel and toe points (m,
     world)."""
-    from .model import SIDES, RobotModel
+    from stepmpc.model import SIDES, RobotModel
 
     model = RobotModel(config.robot)
     steps = []
@@ -109,7 +109,7 @@ def _plot_swing_over_terrain(ax, steps: list[dict], truth: dict[str, np.ndarray]
 
 def session_plots(out_dir: Path, config) -> list[Path]:
     """Write the plots of a session directory; returns their paths."""
-    from .sim.log import read_log
+    from stepmpc.session_log import read_log
 
     plt = _pyplot()
     out_dir = Path(out_dir)

@@ -1,0 +1,72 @@
+"""Where the LMPC's shared library is built, and how a process finds the one built from the
+current generated tree, without building anything (`stepmpc build`, in `stepmpc.codegen.build`,
+writes this layout; the runtime only reads it).
+
+    BUILD_ROOT/lmpc-TARGET/                       the CMake build of generated/ for TARGET
+    BUILD_ROOT/lmpc-TARGET/stepmpc-build-stamp    JSON {source, stamp}: the tree it was built from
+    BUILD_ROOT/lmpc-TARGET/libstepmpc_lmpc-HASH.so  a content-addressed copy of the library: a
+        process that already loaded an older build of the same path would otherwise get the old
+        code back from dlopen
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from .config import REPO_ROOT
+
+TARGETS = ("native", "aarch64")
+STAMP = "stepmpc-build-stamp"
+SHARED_LIBRARY = "libstepmpc_lmpc.so"
+DEFAULT_GENERATED = REPO_ROOT / "generated"
+DEFAULT_BUILD_ROOT = REPO_ROOT / "build"
+
+
+class LibraryNotBuilt(RuntimeError):
+    """No library built from the current generated tree; the message names the command to run."""
+
+
+def generated_dir(source: Path | None = None) -> Path:
+    return Path(source or DEFAULT_GENERATED).resolve()
+
+
+def build_dir(target: str, build_root: Path | None = None) -> Path:
+    return Path(build_root or DEFAULT_BUILD_ROOT) / f"lmpc-{target}"
+
+
+def source_stamp(source: Path) -> str:
+    """Hash of the generated tree (its manifest lists every file's hash) and of where it is.
+    FileNotFoundError if the tree has no manifest."""
+    manifest = Path(source) / "manifest.json"
+    if not manifest.exists():
+        raise FileNotFoundError(f"{manifest} is missing: run `stepmpc codegen` first")
+    return hashlib.sha256(manifest.read_bytes() + str(Path(source).resolve()).encode()).hexdigest()
+
+
+def versioned_library(stamp: str) -> str:
+    return SHARED_LIBRARY.replace(".so", f"-{stamp[:16]}.so")
+
+
+def built_library(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path | None:
+    """The library built from the current `source` tree (default generated/), or None when it is
+    missing or was built from another tree."""
+    source = generated_dir(source)
+    out = build_dir(target, build_root)
+    try:
+        stamp = json.loads((out / STAMP).read_text())["stamp"]
+        current = source_stamp(source)
+    except (OSError, ValueError, KeyError):
+        return None
+    library = out / versioned_library(stamp)
+    return library if stamp == current and library.exists() else None
+
+
+def current_library(source: Path | None = None, build_root: Path | None = None) -> Path:
+    """The native library built from the current generated tree; LibraryNotBuilt otherwise."""
+    library = built_library("native", source, build_root)
+    if library is None:
+        raise LibraryNotBuilt(f"no LMPC library built from {generated_dir(source)} in {build_dir('native', build_root)}"
+                              ": run `stepmpc build`")
+    return library
