@@ -14,11 +14,23 @@ set(CMAKE_C_FLAGS_RELEASE "-O3 -DNDEBUG")
 set(STEPMPC_LMPC_FLAGS -ffp-contract=off -fno-math-errno)
 
 file(GLOB OSQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/osqp/src/*.c)
-set(SOURCES
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc.c
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_casadi.c
-  ${CMAKE_CURRENT_SOURCE_DIR}/osqp/stepmpc_lmpc_osqp_workspace.c
-  ${OSQP_SOURCES})
+set(CASADI_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_casadi.c)
+set(OSQP_WORKSPACE_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/osqp/stepmpc_lmpc_osqp_workspace.c)
+set(SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc.c ${CASADI_SOURCE} ${OSQP_WORKSPACE_SOURCE} ${OSQP_SOURCES})
+
+# The project builds warning-free with -Wall -Wextra -Werror in CMAKE_C_FLAGS (gcc and clang; CI
+# checks both). Our own files need no exemption; the emitted code of others gets exactly the
+# exemptions it needs, per file group, since we do not edit what codegen emits:
+# - CasADi gives every function the uniform signature (arg, res, iw, w, mem), used or not.
+set_source_files_properties(${CASADI_SOURCE} PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter")
+# - OSQP's workspace initialises its structs positionally and leaves the trailing fields
+#   (OSQPCscMatrix.owned, qdldl_solver.adj) to the implicit zero, which is what they must be.
+set_source_files_properties(${OSQP_WORKSPACE_SOURCE} PROPERTIES COMPILE_OPTIONS "-Wno-missing-field-initializers")
+# - OSQP's library sources in embedded mode: error.c's printing stubs ignore their arguments
+#   and have empty if bodies, kkt.c and csc_utils.c keep static helpers only the non-embedded
+#   build calls, auxil.c mixes && and || without parentheses.
+set_source_files_properties(${OSQP_SOURCES} PROPERTIES COMPILE_OPTIONS
+  "-Wno-unused-parameter;-Wno-empty-body;-Wno-unused-function;-Wno-parentheses")
 set(INCLUDES
   ${CMAKE_CURRENT_SOURCE_DIR}/include
   ${CMAKE_CURRENT_SOURCE_DIR}/src

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash c8b124879a857cdbcaa8649964ab57301ec593d49b198d715739a18ae4ae2a97. */
+ * Input hash b115e8b9d317d5b54e1f445d988c40f363704baabafefe3322d1d00cbef33a37. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
