@@ -44,7 +44,8 @@ typedef struct {
     double A_x[STEPMPC_LMPC_NNZ_A];            /* A nonzeros, CSC order */
     double l[STEPMPC_LMPC_NC];
     double u[STEPMPC_LMPC_NC];
-    double z[STEPMPC_LMPC_NZ];                 /* last QP solution, scaled (physical: STEPMPC_LMPC_Z_SCALE * z) */
+    double z[STEPMPC_LMPC_NZ];                 /* last usable QP solution, scaled (physical: STEPMPC_LMPC_Z_SCALE * z) */
+    double x_t[STEPMPC_LMPC_NX];               /* p's x_t at the solve that gave z (its c_t anchors the steps) */
     const double *casadi_arg[STEPMPC_LMPC_CASADI_SZ_ARG];
     double *casadi_res[STEPMPC_LMPC_CASADI_SZ_RES];
     long long casadi_iw[STEPMPC_LMPC_CASADI_SZ_IW + 1];
@@ -68,11 +69,14 @@ int stepmpc_lmpc_fill(stepmpc_lmpc_workspace *ws);
  * succeeded, cold otherwise). Returns and stores the stepmpc_lmpc_status. */
 int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws);
 
-/* Copy the last solution out; any pointer may be NULL.
+/* Copy out the solution of the last usable solve (STEPMPC_LMPC_SOLVED or _SOLVED_INACCURATE),
+ * whatever the solves since then returned: every array comes from that one solve, with the x_t
+ * that solve was given (not the current ws->p). All zeros if no solve was usable since init.
+ * Any pointer may be NULL.
  *   x     (N+1) x 15, row-major: x_0 = x_t, then x_1..x_N
  *   u     N x 6, row-major: u_0..u_{N-1} (N, N m)
  * (all in physical units: the QP's scaling is undone here)
- *   step1, step2 (3): c_t + delta_c_1, c_t + delta_c_2, world, m
+ *   step1, step2 (3): c_t + delta_c_1, c_t + delta_c_2, world, m (c_t = x_t[12..14])
  *   delta_c_1, delta_c_2 (3), m */
 void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, double *u, double *step1,
                                double *step2, double *delta_c_1, double *delta_c_2);

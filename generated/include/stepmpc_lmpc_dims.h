@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash b115e8b9d317d5b54e1f445d988c40f363704baabafefe3322d1d00cbef33a37. */
+ * Input hash a7991a251facb3a52539d4f0d5b6a7c59fe3694676f8489c21267ca9d26211a0. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

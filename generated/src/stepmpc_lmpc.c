@@ -105,6 +105,7 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws) {
     ws->dual_residual = SOLVER->info->dual_res;
     if (ws->status == STEPMPC_LMPC_SOLVED || ws->status == STEPMPC_LMPC_SOLVED_INACCURATE) {
         memcpy(ws->z, SOLVER->solution->x, sizeof ws->z);
+        memcpy(ws->x_t, ws->p + STEPMPC_LMPC_P_X_T, sizeof ws->x_t);
     } else if (ws->status != STEPMPC_LMPC_MAX_ITER) {
         /* An infeasible or failed solve leaves a certificate, not an iterate: start the next one
          * cold. (A capped solve's iterate is close to the optimum: it stays the warm start.) */
@@ -115,12 +116,12 @@ int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws) {
 
 void stepmpc_lmpc_get_solution(const stepmpc_lmpc_workspace *ws, double *x, double *u, double *step1,
                                double *step2, double *delta_c_1, double *delta_c_2) {
-    const double *c_t = ws->p + STEPMPC_LMPC_P_X_T + 12;
+    const double *c_t = ws->x_t + 12;
     const double *dc1 = ws->z + STEPMPC_LMPC_Z_DELTA_C_1;
     const double *dc2 = ws->z + STEPMPC_LMPC_Z_DELTA_C_2;
     int i;
     if (x) {
-        memcpy(x, ws->p + STEPMPC_LMPC_P_X_T, STEPMPC_LMPC_NX * sizeof(double));
+        memcpy(x, ws->x_t, sizeof ws->x_t);
         for (i = 0; i < STEPMPC_LMPC_N * STEPMPC_LMPC_NX; ++i)
             x[STEPMPC_LMPC_NX + i] = Z_SCALE[STEPMPC_LMPC_Z_X + i] * ws->z[STEPMPC_LMPC_Z_X + i];
     }
