@@ -348,7 +348,10 @@ class TaskSpaceController:
             # What osqp.OSQP.update does (bounds clipped at OSQP's infinity, then the vectors and
             # matrices replaced), called on its extension solver directly: the wrapper's per-call
             # Python work (constant look-ups, the derivative cache, which this TSC never uses,
-            # and in `solve` an info namespace) cost about a tenth of the whole tick.
+            # and in `solve` an info namespace) cost about a tenth of the whole tick (osqp 1.1.3:
+            # the public update + solve took 15-19 us more per call than these ~135 us ones, with
+            # bitwise equal results). pyproject.toml pins that osqp; tests/runtime/test_tsc_osqp.py
+            # fails when these internals change.
             self._solver._solver.update_data_vec(q=lin, l=np.maximum(lower, -self._infinity),
                                                  u=np.minimum(upper, self._infinity))
             self._solver._solver.update_data_mat(P_x=p_values, P_i=None, A_x=a_values, A_i=None)
