@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 02f355d3aaa18c4fa97bb5a49236ce82161c75097416c793e396c9aae99b5ef0. */
+ * Input hash b2ed135286631585f3891dc16a33d1f79489ba4a5492e9a3bd86e6025ea9bf74. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
