@@ -15,7 +15,8 @@ Key expressions (ROBOT is the robot id of [link]):
     stepmpc/ROBOT/hw/arm           runtime -> hardware   ArmRequest (arm, re-arm after a trip, disarm)
     stepmpc/ROBOT/hw/status        hardware -> all       EmulatorStatus, at the telemetry rate and on change
     stepmpc/ROBOT/hw/oracle        hardware -> runtime   OracleState (only in oracle mode)
-    stepmpc/ROBOT/cmd/velocity     scenario -> runtime   VelocityCommand, on change and at the telemetry rate
+    stepmpc/ROBOT/cmd/velocity     scenario -> runtime   VelocityCommand, on change and at the telemetry rate;
+                                                         its seq: the hardware tick it holds from (0: at once)
     stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth, at the telemetry rate: tools, visualisation
                                                          only; a controller must never subscribe
 """
@@ -122,37 +123,47 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
 
 
 class HardwareClient:
-    """The runtime's end of the link: arm/disarm, send joint commands, wait for sensor packets.
+    """The runtime's end of the link, a `stepmpc.hardware.Hardware`: arm/disarm, send joint
+    commands, wait for sensor packets, and the velocity command bound to each packet.
     `tools=True` also subscribes to the status, the oracle state and the ground truth (tools and
-    tests only, never a controller)."""
+    tests only, never a controller: read them with `get`).
+
+    The sensor packets and the velocity commands land in one queue in the order they arrived.
+    Zenoh delivers the messages of one session over one link in the order they were put, and the
+    hardware puts a tick's velocity command before its packet; so when packet n is taken from the
+    queue every velocity command for ticks up to n is already out of it, and the command in force
+    for packet n does not depend on thread timing."""
 
     def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False):
         import queue
         import threading
 
-        from .messages import (ArmRequest, EmulatorStatus, GroundTruth, OracleState, SensorPacket, VelocityCommand,
-                               decode)
+        from .hardware import VelocityBinding
+        from .messages import (ArmRequest, EmulatorStatus, GroundTruth, MessageError, OracleState, SensorPacket,
+                               VelocityCommand, decode)
 
         self.robot_id = link.robot_id
         self.keys = keys(self.robot_id)
         self.session = runtime_session(link, connect)
         self._decode = decode
+        self._MessageError = MessageError
         self._arm_seq = 0
         self._ArmRequest = ArmRequest
-        self.packets: "queue.Queue" = queue.Queue()
+        self._inbox: "queue.Queue" = queue.Queue()  # (kind, bytes): sensor packets and velocity commands
+        self._velocity = VelocityBinding()
         self.latest: dict[str, object] = {}
         self._lock = threading.Lock()
         self.last_seq = -1
         self.skipped_packets = 0  # packets passed over for a newer one (see next_packet)
+        self.rejected_messages = 0  # velocity commands that could not be decoded
         self.command = Publisher(self.session, self.keys.command, self.robot_id)
         self.arm_pub = Publisher(self.session, self.keys.arm, self.robot_id)
-        self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self.packets.put(d))]
-        watched = [("velocity", VelocityCommand)]
+        self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self._inbox.put((SensorPacket, d))),
+                      subscribe(self.session, self.keys.velocity, lambda d: self._inbox.put((VelocityCommand, d)))]
         if tools:  # a controller acts on its sensor packets; decoding these would only cost it time
-            watched += [("status", EmulatorStatus), ("oracle", OracleState), ("ground_truth", GroundTruth)]
-        for name, kind in watched:
-            self._subs.append(subscribe(self.session, getattr(self.keys, name),
-                                        lambda d, name=name, kind=kind: self._keep(name, kind, d)))
+            for name, kind in (("status", EmulatorStatus), ("oracle", OracleState), ("ground_truth", GroundTruth)):
+                self._subs.append(subscribe(self.session, getattr(self.keys, name),
+                                            lambda d, name=name, kind=kind: self._keep(name, kind, d)))
         self._SensorPacket = SensorPacket
 
     def _keep(self, name: str, kind: type, data: bytes) -> None:
@@ -161,35 +172,56 @@ class HardwareClient:
             self.latest[name] = msg
 
     def get(self, name: str):
-        """The newest status / velocity / oracle / ground_truth message received (or None)."""
+        """The newest status / oracle / ground_truth message received (or None; `tools=True`)."""
         with self._lock:
             return self.latest.get(name)
+
+    def _take(self, block: bool, timeout: float):
+        """The next queued sensor packet's bytes, velocity commands before it offered to the
+        binding; None when the queue is empty (queue.Empty when blocking ran out)."""
+        import queue
+
+        while True:
+            try:
+                kind, data = self._inbox.get(timeout=timeout) if block else self._inbox.get_nowait()
+            except queue.Empty:
+                if block:
+                    raise
+                return None
+            if kind is self._SensorPacket:
+                return data
+            try:
+                self._velocity.offer(self._decode(kind, data, self.robot_id))
+            except self._MessageError:
+                self.rejected_messages += 1
 
     def next_packet(self, timeout: float = 5.0):
         """The newest sensor packet newer than the last one returned; TimeoutError if none comes.
 
         Packets that queued up behind it (the caller fell behind the hardware) are skipped and
-        counted in `skipped_packets`: a controller acts on the newest state, never on a backlog."""
+        counted in `skipped_packets`: a controller acts on the newest state, never on a backlog.
+        A malformed packet raises MessageError (the next call goes on with the queue)."""
         import queue
         import time
 
         deadline = time.perf_counter() + timeout
         while True:
             try:
-                data = self.packets.get(timeout=max(0.0, deadline - time.perf_counter()))
+                data = self._take(True, max(0.0, deadline - time.perf_counter()))
             except queue.Empty:
                 raise TimeoutError(f"no sensor packet on {self.keys.sensor} within {timeout} s") from None
-            while True:
-                try:
-                    newer = self.packets.get_nowait()
-                except queue.Empty:
-                    break
+            while (newer := self._take(False, 0.0)) is not None:
                 self.skipped_packets += 1
                 data = newer
             packet = self._decode(self._SensorPacket, data, self.robot_id)
             if packet.seq > self.last_seq:
                 self.last_seq = packet.seq
+                self._velocity.bind(packet.seq)
                 return packet
+
+    def velocity_command(self):
+        """The walking command in force for the last packet returned (None before any arrived)."""
+        return self._velocity.in_force
 
     def arm(self, action: int = 1) -> None:
         """Arm (or re-arm after a watchdog trip); action 0 disarms."""

@@ -1,8 +1,10 @@
 """The controller process on the Zenoh link (`stepmpc runtime`).
 
-It sees the robot only through `stepmpc.link.HardwareClient`: sensor packets in, joint commands
-and arm requests out, the velocity command from its key (or a fixed one from the command line).
-It never imports the emulator or PyBullet: against the real robot it runs unchanged.
+It sees the robot only through a `stepmpc.hardware.Hardware`: sensor packets in, joint commands
+and arm requests out, the velocity command bound to each packet (or a fixed one from the command
+line). `serve` runs it on the Zenoh link (`stepmpc.link.HardwareClient`); tests and benchmarks run
+the same node on the emulator in-process (`stepmpc.sim.inprocess.InProcessHardware`). It never
+imports the emulator or PyBullet: against the real robot it runs unchanged.
 
 Health and the watchdog. The node arms the drives once its first packet is in, and answers every
 packet with one command. It stops answering, and disarms, when the controller is unhealthy
@@ -22,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stepmpc.link import HardwareClient
+from stepmpc.hardware import Hardware
 from stepmpc.messages import ArmAction, DriveMode, MessageError, VelocityCommand
 from stepmpc.model import SIDES
 
@@ -42,14 +44,15 @@ class RuntimeStats:
 
 
 class RuntimeNode:
-    """The controller behind a HardwareClient. `velocity` fixes the command (else: its key)."""
+    """The controller behind a `Hardware`. `velocity` fixes the command (else: the hardware's,
+    bound to each packet); `lmpc_thread`, `lmpc_library` as `Controller`'s."""
 
-    def __init__(self, config, strategy: str, connect: list[str] | None = None,
-                 velocity: VelocityCommand | None = None, idle_timeout: float = 3.0,
-                 max_consecutive_failures: int = 50, lmpc_thread: bool = False, lmpc_library=None):
+    def __init__(self, config, strategy: str, hardware: Hardware, velocity: VelocityCommand | None = None,
+                 idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
+                 lmpc_library=None):
         self.config = config
         self.controller = Controller(config, strategy, lmpc_thread, lmpc_library)
-        self.client = HardwareClient(config.hardware.link, connect)
+        self.hardware = hardware
         self.fixed_velocity = velocity
         self.idle_timeout = idle_timeout
         self.max_consecutive_failures = max_consecutive_failures
@@ -63,7 +66,7 @@ class RuntimeNode:
     def _velocity(self) -> VelocityCommand:
         if self.fixed_velocity is not None:
             return self.fixed_velocity
-        return self.client.get("velocity") or VelocityCommand()
+        return self.hardware.velocity_command() or VelocityCommand()
 
     def _healthy(self, failures_before: int, command) -> bool:
         counters = self.controller.counters
@@ -77,14 +80,14 @@ class RuntimeNode:
         armed_once = False
         while not self._stop:
             try:
-                packet = self.client.next_packet(timeout=self.idle_timeout)
+                packet = self.hardware.next_packet(timeout=self.idle_timeout)
             except TimeoutError:
                 break
             except MessageError:
                 self.stats.rejected_packets += 1
                 continue
             if not armed_once or (packet.drive_mode == DriveMode.DAMPING and not self.stats.disarmed_unhealthy):
-                self.client.arm(ArmAction.ARM)
+                self.hardware.arm(ArmAction.ARM)
                 self.stats.rearms += int(armed_once)
                 armed_once = True
             failures_before = self.controller.counters.qp_failures
@@ -92,14 +95,14 @@ class RuntimeNode:
             command = self.controller.step(packet, self._velocity())
             self.stats.tick_us.append((time.perf_counter_ns() - start) * 1e-3)
             if not self._healthy(failures_before, command):
-                self.client.arm(ArmAction.DISARM)
+                self.hardware.arm(ArmAction.DISARM)
                 self.stats.disarmed_unhealthy = True
                 break
-            self.client.send(command)
+            self.hardware.send(command)
             self.stats.answered += 1
             self._record(packet)
-        self.stats.rejected_packets += self.controller.counters.rejected_packets
-        self.stats.skipped_packets = self.client.skipped_packets
+        self.stats.rejected_packets += self.controller.counters.rejected_packets + self.hardware.rejected_messages
+        self.stats.skipped_packets = self.hardware.skipped_packets
         return self.stats
 
     def _record(self, packet) -> None:
@@ -144,8 +147,9 @@ class RuntimeNode:
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 
     def close(self) -> None:
+        """Stop the controller's threads and close the hardware."""
         self.controller.close()
-        self.client.close()
+        self.hardware.close()
 
 
 def terrain_arrays(history) -> dict[str, np.ndarray]:
@@ -166,7 +170,14 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
           lmpc_library=None) -> RuntimeStats:
     """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`;
     `lmpc_thread`: the LMPC on a worker thread; `lmpc_library`: its shared library (see `Controller`)."""
-    node = RuntimeNode(config, strategy, connect, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library)
+    from stepmpc.link import HardwareClient
+
+    client = HardwareClient(config.hardware.link, connect)
+    try:
+        node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library)
+    except BaseException:
+        client.close()
+        raise
     previous = {sig: signal.signal(sig, node.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = node.run()

@@ -1,5 +1,6 @@
-"""Lockstep closed loop for the runtime's tests: the Controller against the in-process Emulator
-(with its configured sensor noise and latency), one hardware tick per controller step."""
+"""Lockstep closed loop for the runtime's tests: the real `RuntimeNode` (arming, health checks,
+disarming) on the in-process emulator (`InProcessHardware`, with its configured sensor noise and
+latency), one hardware tick per controller step."""
 
 from __future__ import annotations
 
@@ -8,16 +9,21 @@ from typing import Callable
 
 import numpy as np
 
+from stepmpc.app.summary import quat_to_matrix
 from stepmpc.config.scenario import Scenario
 from stepmpc.messages import VelocityCommand
+from stepmpc.model import yaw_of
 from stepmpc.runtime.controller import Controller
+from stepmpc.runtime.node import RuntimeNode, RuntimeStats
 from stepmpc.sim.emulator import Emulator
+from stepmpc.sim.inprocess import InProcessHardware
 
 
 @dataclass
 class Run:
-    """Ground truth and estimate per tick: time (s), base position (m), yaw (rad), CoM (m) and its
-    velocity (m/s), estimated CoM and velocity; whether and when the robot fell."""
+    """Ground truth after each tick and the node's estimate of the packet before it: time (s),
+    base position (m), yaw (rad), CoM (m) and its velocity (m/s), estimated CoM and velocity;
+    whether and when the robot fell; the node's statistics and its controller."""
 
     time: np.ndarray
     base: np.ndarray
@@ -27,6 +33,7 @@ class Run:
     est_com: np.ndarray
     est_com_velocity: np.ndarray
     fall: object
+    stats: RuntimeStats
     controller: Controller
 
     def window(self, start: float, end: float) -> np.ndarray:
@@ -43,32 +50,26 @@ class Run:
         return float((yaw[-1] - yaw[0]) / (self.time[idx[-1]] - self.time[idx[0]]))
 
 
-def _yaw(quat_xyzw) -> float:
-    x, y, z, w = quat_xyzw
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
-
 def run(config, scenario: Scenario | str, seconds: float, strategy: str = "cp-bounded",
         command: Callable[[float], VelocityCommand] | None = None, seed: int = 0, lmpc_thread: bool = False) -> Run:
     """Run `seconds` of `scenario` (a name or a `Scenario`) in lockstep; `command(t)` overrides the
     scenario's velocity; `seed` seeds the emulator's noise sources; `lmpc_thread` as `Controller`'s."""
-    emulator = Emulator(config, scenario, seed=seed)
-    controller = Controller(config, strategy, lmpc_thread)
+    truth_rows = []
+
+    def record(emulator: Emulator) -> None:
+        truth = emulator.ground_truth()
+        truth_rows.append((truth.hw_time, *truth.base_position, yaw_of(quat_to_matrix(truth.base_quat_xyzw)),
+                           *truth.com_position, *truth.com_velocity))
+
+    hardware = InProcessHardware(Emulator(config, scenario, seed=seed), seconds, command, record)
+    node = RuntimeNode(config, strategy, hardware, lmpc_thread=lmpc_thread)
     try:
-        packet = emulator.reset()
-        emulator.arm()
-        rows = []
-        for _ in range(int(round(seconds * config.hardware.tick_rate))):
-            cmd = emulator.velocity_command() if command is None else command(emulator.time)
-            packet = emulator.tick(controller.step(packet, cmd))
-            truth, state = emulator.ground_truth(), controller.state
-            rows.append((truth.hw_time, *truth.base_position, _yaw(truth.base_quat_xyzw), *truth.com_position,
-                         *truth.com_velocity, *state.com, *state.com_velocity))
-            if emulator.fallen:
-                break
-        data = np.array(rows)
-        return Run(time=data[:, 0], base=data[:, 1:4], yaw=data[:, 4], com=data[:, 5:8], com_velocity=data[:, 8:11],
-                   est_com=data[:, 11:14], est_com_velocity=data[:, 14:17], fall=emulator.fall, controller=controller)
+        stats = node.run()
     finally:
-        controller.close()
-        emulator.close()
+        node.close()
+    truth = np.array(truth_rows)
+    est_com, est_com_velocity = np.array(node.rows["com_position"]), np.array(node.rows["com_velocity"])
+    assert len(est_com) == len(truth) == stats.answered  # one tick per answered packet
+    return Run(time=truth[:, 0], base=truth[:, 1:4], yaw=truth[:, 4], com=truth[:, 5:8], com_velocity=truth[:, 8:11],
+               est_com=est_com, est_com_velocity=est_com_velocity, fall=hardware.emulator.fall, stats=stats,
+               controller=node.controller)

@@ -1,0 +1,69 @@
+"""Lockstep runs are identical by construction: a walking-push session run several times over
+Zenoh, with both CPUs loaded by other processes, gives byte-identical emulator logs, and its
+joint commands are bit for bit those of the same node run on the in-process emulator (whose
+velocity command is bound to each packet by construction). The walking command starts at 1 s and
+the push comes at 6 s of the `default` scenario: both must land on the same tick every time."""
+
+import multiprocessing
+
+import numpy as np
+import pytest
+
+from stepmpc.app.session import run_session
+from stepmpc.config import load_config
+from stepmpc.runtime.node import RuntimeNode
+from stepmpc.sim.emulator import Emulator
+from stepmpc.sim.inprocess import InProcessHardware
+
+SCENARIO, SECONDS, RUNS = "default", 6.5, 3
+
+
+def _spin(seconds: float) -> None:
+    import time
+
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+@pytest.fixture(scope="module")
+def session_logs(tmp_path_factory):
+    """The emulator logs of RUNS sessions, each run beside two busy processes (bounded in time)."""
+    logs = []
+    for run in range(RUNS):
+        out = tmp_path_factory.mktemp(f"run{run}")
+        load = [multiprocessing.Process(target=_spin, args=(120.0,), daemon=True) for _ in range(2)]
+        for process in load:
+            process.start()
+        try:
+            summary = run_session(SCENARIO, "lmpc", out_dir=out, duration=SECONDS, plots=False, progress=None)
+        finally:
+            for process in load:
+                process.terminate()
+                process.join()
+        assert summary["survived"] and summary["deadline_misses"] == 0, summary
+        logs.append((out / "emulator.npz").read_bytes())
+    return logs
+
+
+def test_sessions_give_byte_identical_logs(session_logs):
+    assert all(log == session_logs[0] for log in session_logs[1:])
+
+
+def test_session_commands_equal_the_in_process_node(session_logs, tmp_path):
+    config = load_config()
+    hardware = InProcessHardware(Emulator(config, SCENARIO), SECONDS)
+    sent = []
+    send = hardware.send
+    hardware.send = lambda command: (sent.append(command.tau_ff.copy()), send(command))
+    node = RuntimeNode(config, "lmpc", hardware)
+    try:
+        node.run()
+    finally:
+        node.close()
+    path = tmp_path / "session.npz"
+    path.write_bytes(session_logs[0])
+    with np.load(path) as log:
+        session_tau = log["command/tau_ff"]
+    assert session_tau.shape == (len(sent), len(config.robot.actuated_joint_names))
+    assert np.array_equal(session_tau, np.array(sent))
