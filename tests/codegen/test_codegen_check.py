@@ -13,9 +13,15 @@ def test_repository_generated_is_fresh(capsys):
     assert main(["codegen", "--check"]) == 0
 
 
-def test_deterministic_and_stale_detection(tmp_path):
-    config_dir = tmp_path / "config"
-    shutil.copytree(REPO_ROOT / "config", config_dir)
+def _heavier_torso(copy, kilograms: float) -> None:
+    """Make the torso of the copy's robot.toml `kilograms` heavier than it is there."""
+    torso = copy.link_index("torso")
+    copy.edit("robot.toml", {f"link[{torso}].mass": lambda mass: mass + kilograms})
+
+
+def test_deterministic_and_stale_detection(tmp_path, config_copy):
+    copy = config_copy()
+    config_dir = copy.directory
     out = tmp_path / "generated"
     pipeline.generate(load_config(config_dir), out)
     first = pipeline.output_hashes(out)
@@ -23,8 +29,7 @@ def test_deterministic_and_stale_detection(tmp_path):
     assert pipeline.output_hashes(out) == first
     assert first == pipeline.output_hashes(REPO_ROOT / "generated")  # same inputs as the repository's
 
-    robot = config_dir / "robot.toml"
-    robot.write_text(robot.read_text().replace("mass = 8.52", "mass = 9.52", 1))
+    _heavier_torso(copy, 1.0)
     with pytest.raises(pipeline.StaleError, match="config.robot"):
         pipeline.check(load_config(config_dir), out)
     assert main(["--config", str(config_dir), "codegen", "--check", "--output", str(out)]) == 1
@@ -41,18 +46,17 @@ def test_hand_edit_is_detected(tmp_path):
         pipeline.check(load_config(), out)
 
 
-def test_binding_rebuilds_when_generated_changes(tmp_path, problems):
+def test_binding_rebuilds_when_generated_changes(tmp_path, config_copy, problems):
     """LmpcSolver builds a missing library, and rebuilds (and reloads) after a regeneration."""
     from stepmpc.runtime.lmpc import LmpcSolver
 
-    config_dir = tmp_path / "config"
-    shutil.copytree(REPO_ROOT / "config", config_dir)
+    copy = config_copy()
+    config_dir = copy.directory
     out, build_root = tmp_path / "generated", tmp_path / "build"
     pipeline.generate(load_config(config_dir), out)
     before = LmpcSolver(out, build_root)
     first = before.solve(problems[3])
-    robot = config_dir / "robot.toml"
-    robot.write_text(robot.read_text().replace("mass = 8.52", "mass = 12.52", 1))
+    _heavier_torso(copy, 4.0)
     pipeline.generate(load_config(config_dir), out)
     after = LmpcSolver(out, build_root)
     assert after.library_path != before.library_path

@@ -1,12 +1,10 @@
-"""Helpers of the emulator tests: a private copy of the configuration with edited hardware
-values, the emulator as a second process (`stepmpc sim`) on a free loopback port, and a
-joint-space PD stander as the controller."""
+"""Helpers of the emulator tests: the emulator as a second process (`stepmpc sim`) on a free
+loopback port, and a joint-space PD stander as the controller. (Private, edited copies of the
+configuration: the `config_copy` fixture of tests/conftest.py.)"""
 
 from __future__ import annotations
 
 import json
-import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,25 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stepmpc.config import REPO_ROOT, load_config
+from stepmpc.config import load_config
 from stepmpc.link import HardwareClient, free_tcp_endpoint
 from stepmpc.messages import JointCommand
 
 STAND_KP = 600.0  # N m / rad, every joint
 STAND_KD = 10.0  # N m s / rad
-
-
-def edited_config_dir(tmp_path: Path, **hardware: object) -> Path:
-    """A copy of config/ in tmp_path with top-level hardware.toml keys replaced."""
-    target = tmp_path / "config"
-    shutil.copytree(REPO_ROOT / "config", target)
-    path = target / "hardware.toml"
-    text = path.read_text()
-    for key, value in hardware.items():
-        text, count = re.subn(rf"^{key} = .*$", f"{key} = {json.dumps(value)}", text, flags=re.M)
-        assert count == 1, key
-    path.write_text(text)
-    return target
 
 
 def stand_command(config, packet) -> JointCommand:

@@ -9,7 +9,7 @@ from stepmpc.link import subscribe
 from stepmpc.messages import HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode
 from stepmpc.sim.log import read_log
 
-from .conftest import edited_config_dir, stand_command
+from .conftest import stand_command
 
 
 def _arm_and_first_packet(sim):
@@ -31,8 +31,8 @@ def _telemetry_of(sim, name: str, seq: int, timeout: float = 5.0):
     raise TimeoutError(f"no {name} for tick {seq} within {timeout} s")
 
 
-def test_pd_stander_holds_the_robot_up(tmp_path, sim_process):
-    sim = sim_process(edited_config_dir(tmp_path), "stand", "--duration", "3", "--log", str(tmp_path / "s.npz"))
+def test_pd_stander_holds_the_robot_up(tmp_path, config_copy, sim_process):
+    sim = sim_process(config_copy().directory, "stand", "--duration", "3", "--log", str(tmp_path / "s.npz"))
     counts = {name: 0 for name in ("sensor", "status", "ground_truth", "velocity")}
 
     def count(name):
@@ -66,9 +66,10 @@ def test_pd_stander_holds_the_robot_up(tmp_path, sim_process):
     assert len(log["sensor"]["seq"]) == 1501 and log["truth"]["base_position"][-1, 2] > 0.58
 
 
-def test_command_takes_effect_latency_ticks_later(tmp_path, sim_process):
+def test_command_takes_effect_latency_ticks_later(config_copy, sim_process):
     latency = 3
-    sim = sim_process(edited_config_dir(tmp_path, latency_ticks=latency), "stand", "--duration", "0.1")
+    config_dir = config_copy({"hardware.toml": {"latency_ticks": latency}}).directory
+    sim = sim_process(config_dir, "stand", "--duration", "0.1")
     packet = _arm_and_first_packet(sim)
     marked, tau = 10, 7.0
     seen = {}
@@ -88,8 +89,8 @@ def test_command_takes_effect_latency_ticks_later(tmp_path, sim_process):
     assert all(last == seq - latency - 1 for seq, (last, _) in seen.items() if seq > latency + 1)
 
 
-def test_watchdog_damps_and_reports_until_rearmed(tmp_path, sim_process):
-    config_dir = edited_config_dir(tmp_path, watchdog_timeout=0.02, lockstep_timeout=0.03)
+def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_process):
+    config_dir = config_copy({"hardware.toml": {"watchdog_timeout": 0.02, "lockstep_timeout": 0.03}}).directory
     sim = sim_process(config_dir, "stand", "--duration", "1", "--log", str(tmp_path / "w.npz"))
     hw = sim.config.hardware
     packet = _arm_and_first_packet(sim)
@@ -126,8 +127,8 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, sim_process):
     assert any("watchdog" in text for text in read_log(tmp_path / "w.npz")["event"]["text"])
 
 
-def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, sim_process):
-    sim = sim_process(edited_config_dir(tmp_path), "stand", "--duration", "0.2", "--log", str(tmp_path / "m.npz"))
+def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, config_copy, sim_process):
+    sim = sim_process(config_copy().directory, "stand", "--duration", "0.2", "--log", str(tmp_path / "m.npz"))
     robot_id = sim.config.hardware.link.robot_id
     packet = _arm_and_first_packet(sim)
     good = encode(JointCommand(seq=0), robot_id)
@@ -147,8 +148,8 @@ def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, sim_proce
     assert sorted(faults["reason"]) == sorted(["version", "size", "non_finite", "robot_id", "size"])
 
 
-def _lockstep_log(tmp_path, sim_process, name, seed):
-    config_dir = edited_config_dir(tmp_path / name, lockstep_timeout=10.0)
+def _lockstep_log(tmp_path, config_copy, sim_process, name, seed):
+    config_dir = config_copy({"hardware.toml": {"lockstep_timeout": 10.0}}, name=name).directory
     path = tmp_path / f"{name}.npz"
     sim = sim_process(config_dir, "push", "--duration", "1.1", "--seed", str(seed), "--log", str(path),
                       tools=False)
@@ -160,27 +161,24 @@ def _lockstep_log(tmp_path, sim_process, name, seed):
     return path
 
 
-def test_two_lockstep_runs_with_the_same_seed_give_identical_logs(tmp_path, sim_process):
-    a = _lockstep_log(tmp_path, sim_process, "a", 4)
-    b = _lockstep_log(tmp_path, sim_process, "b", 4)
-    c = _lockstep_log(tmp_path, sim_process, "c", 5)
+def test_two_lockstep_runs_with_the_same_seed_give_identical_logs(tmp_path, config_copy, sim_process):
+    a = _lockstep_log(tmp_path, config_copy, sim_process, "a", 4)
+    b = _lockstep_log(tmp_path, config_copy, sim_process, "b", 4)
+    c = _lockstep_log(tmp_path, config_copy, sim_process, "c", 5)
     assert a.read_bytes() == b.read_bytes()
     log_a, log_c = read_log(a), read_log(c)
     assert not np.array_equal(log_a["sensor"]["joint_position"], log_c["sensor"]["joint_position"])
     assert np.abs(log_a["truth"]["push_force"][:, 0]).max() == 140.0
 
 
-def test_through_a_router_in_client_mode(tmp_path, sim_process):
+def test_through_a_router_in_client_mode(config_copy, sim_process):
     import subprocess
     import sys
 
     from stepmpc.link import free_tcp_endpoint
 
     router_endpoint = free_tcp_endpoint()
-    config_dir = edited_config_dir(tmp_path)
-    path = config_dir / "hardware.toml"
-    text = path.read_text().replace('mode = "peer"', 'mode = "client"')
-    path.write_text(text.replace('connect = ["tcp/127.0.0.1:7447"]', f'connect = ["{router_endpoint}"]'))
+    config_dir = config_copy({"hardware.toml": {"link.mode": "client", "link.connect": [router_endpoint]}}).directory
     router = subprocess.Popen([sys.executable, "-m", "stepmpc.cli", "--config", str(config_dir), "router",
                                "--listen", router_endpoint], stdout=subprocess.PIPE, text=True)
     try:
