@@ -25,8 +25,7 @@ def _stats(samples) -> dict:
 def run(config, scenario: str, seconds: float, strategy: str) -> dict:
     from stepmpc.sim.emulator import Emulator  # the bench drives the emulator; the runtime never does
 
-    emulator = Emulator(config, scenario)
-    try:
+    with Emulator(config, scenario) as emulator:
         packet = emulator.reset()
         emulator.arm()
         controller = Controller(config, strategy)
@@ -50,5 +49,3 @@ def run(config, scenario: str, seconds: float, strategy: str) -> dict:
             "touchdowns": counters.touchdowns, "fall": None if emulator.fall is None else emulator.fall.reason,
             "mean_velocity_xy": [round(float(v), 3) for v in (end.base_position - start_base)[:2] / max(emulator.time, 1e-9)],
         }
-    finally:
-        emulator.close()

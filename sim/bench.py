@@ -121,8 +121,7 @@ def physics_steps_per_s(config, ticks: int = 2000) -> float:
     joint PD (each step with the drivers' torque; each tick with the sensor packet)."""
     from .emulator import Emulator
 
-    em = Emulator(config, "stand", seed=0)
-    try:
+    with Emulator(config, "stand", seed=0) as em:
         packet = em.reset()
         em.arm()
         start = time.perf_counter()
@@ -131,8 +130,6 @@ def physics_steps_per_s(config, ticks: int = 2000) -> float:
         elapsed = time.perf_counter() - start
         if em.fallen:
             raise RuntimeError("the robot fell during the physics benchmark")
-    finally:
-        em.close()
     return ticks * em.substeps / elapsed
 
 

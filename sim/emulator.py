@@ -81,7 +81,8 @@ class PhysicsState:
 
 class Emulator:
     """The hardware emulator. `config` is `stepmpc.config.load_config()` (robot and hardware
-    sections); `scenario` a `Scenario` or its name; `seed` fixes every noise source."""
+    sections); `scenario` a `Scenario` or its name; `seed` fixes every noise source. A context
+    manager: `with Emulator(config, "stand") as em:` closes it on leaving the block."""
 
     def __init__(self, config: Config, scenario: Scenario | str, seed: int = 0, gui: bool = False):
         self.robot = config.robot
@@ -170,6 +171,13 @@ class Emulator:
         if self.client is not None and pybullet.isConnected(self.client):
             pybullet.disconnect(self.client)
         self.client = None
+
+    # `with Emulator(...) as em:` disconnects from PyBullet on leaving the block, also on an error.
+    def __enter__(self) -> Emulator:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
     # ----------------------------------------------------------------- drivers
     @property

@@ -118,11 +118,10 @@ def standing_error(config, mode: str, seconds: float = 2.0, kp: float = 600.0, k
     from .emulator import Emulator
 
     hardware = dataclasses.replace(config.hardware, rotor_inertia=mode)
-    em = Emulator(Config({**config.sections, "hardware": hardware}), "stand", seed=0)
     q_des = config.robot.nominal_joint_vector()
     n = len(q_des)
     worst = 0.0
-    try:
+    with Emulator(Config({**config.sections, "hardware": hardware}), "stand", seed=0) as em:
         packet = em.reset()
         em.arm()
         ticks = int(round(seconds * hardware.tick_rate))
@@ -130,6 +129,4 @@ def standing_error(config, mode: str, seconds: float = 2.0, kp: float = 600.0, k
             packet = em.tick(JointCommand(seq=packet.seq, q_des=q_des, kp=np.full(n, kp), kd=np.full(n, kd)))
             if tick >= 0.75 * ticks:
                 worst = max(worst, float(np.max(np.abs(em.ground_truth().joint_position - q_des))))
-    finally:
-        em.close()
     return worst

@@ -1,5 +1,6 @@
 """Shared fixtures: the repository's configuration and robot model, loaded once per session, and
-private copies of config/ to edit."""
+private copies of config/ to edit; `shipped_scenario`, an argument that runs a test once per
+scenario in config/scenarios/."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import pytest
 import tomli_w
 
 from stepmpc.config import REPO_ROOT, load_config
+from stepmpc.config.scenario import scenario_dir
 
 _KEY_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
@@ -80,6 +82,13 @@ def config_copy(tmp_path) -> Callable[..., ConfigCopy]:
         return copy
 
     return make
+
+
+def pytest_generate_tests(metafunc):
+    # A glob, not a list: a scenario added to config/scenarios/ is tested without editing a test.
+    if "shipped_scenario" in metafunc.fixturenames:
+        names = sorted(path.stem for path in scenario_dir(REPO_ROOT / "config").glob("*.toml"))
+        metafunc.parametrize("shipped_scenario", names)
 
 
 @pytest.fixture(scope="session")

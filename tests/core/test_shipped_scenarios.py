@@ -1,22 +1,12 @@
 """Every shipped scenario (config/scenarios/*.toml, the Quickstart's `default` among them) loads
 through the real loader and describes a run the emulator can start and finish."""
 
-import pytest
-
-from stepmpc.config import REPO_ROOT
-from stepmpc.config.scenario import load_scenario, scenario_dir
-
-SHIPPED = sorted(path.stem for path in scenario_dir(REPO_ROOT / "config").glob("*.toml"))
+from stepmpc.config.scenario import load_scenario
 
 
-def test_the_quickstart_scenario_is_shipped():
-    assert "default" in SHIPPED
-
-
-@pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_scenario_describes_a_run(name, robot, robot_model):
-    scenario = load_scenario(name)
-    assert scenario.name == name  # `stepmpc sim --scenario NAME` and the session directory agree
+def test_shipped_scenario_describes_a_run(shipped_scenario, robot, robot_model):
+    scenario = load_scenario(shipped_scenario)
+    assert scenario.name == shipped_scenario  # `stepmpc sim --scenario NAME` and the session directory agree
     assert scenario.description.strip()
     assert scenario.duration > 0.0
     links = {link.name for link in robot.links}

@@ -4,12 +4,15 @@ configured statistics, actuator limits saturate."""
 import dataclasses
 
 import numpy as np
+import pybullet
 import pytest
 
 from stepmpc.config import Config
 from stepmpc.config.scenario import InitialState, Push, load_scenario
 from stepmpc.messages import DriveMode, JointCommand
 from stepmpc.sim.emulator import Emulator
+
+from .conftest import stand_command
 
 
 def _with_hardware(config, **changes):
@@ -25,8 +28,7 @@ def test_push_delivers_force_times_duration(config):
     # In the air (no contact), so that the push is the only horizontal force on the robot.
     push = Push(start=0.1, duration=0.2, force=(140.0, -30.0, 0.0), link="torso", point=(0.023, 0.0, 0.255))
     scenario = dataclasses.replace(load_scenario("stand"), initial=InitialState(height_offset=1.0), pushes=(push,))
-    em = Emulator(config, scenario, seed=0)
-    try:
+    with Emulator(config, scenario, seed=0) as em:
         em.reset()
         mass = em.model.total_mass
         momentum = [mass * em.ground_truth().com_velocity]
@@ -37,8 +39,6 @@ def test_push_delivers_force_times_duration(config):
             momentum.append(mass * truth.com_velocity)
             pushing.append(truth.push_force[0])
         assert em.ground_truth().contact.sum() == 0
-    finally:
-        em.close()
     impulse = momentum[-1] - momentum[0]
     assert impulse[0] == pytest.approx(140.0 * 0.2, rel=0.02)
     assert impulse[1] == pytest.approx(-30.0 * 0.2, rel=0.02)
@@ -48,8 +48,7 @@ def test_push_delivers_force_times_duration(config):
 def test_sensor_noise_matches_configured_std(config):
     cfg = _with_hardware(config, encoder={"position_resolution": 0.0})
     hw = cfg.hardware
-    em = Emulator(cfg, "stand", seed=5)
-    try:
+    with Emulator(cfg, "stand", seed=5) as em:
         em.reset()
         truth = em.ground_truth()
         rot = em.body.base_pose()[1]
@@ -69,8 +68,6 @@ def test_sensor_noise_matches_configured_std(config):
             truth = em.ground_truth()
             biases.append(truth.imu_gyro_bias)
             tilts.append(truth.imu_orientation_bias)
-    finally:
-        em.close()
     assert np.std(q_err) == pytest.approx(hw.encoder.position_std, rel=0.1)
     assert np.std(qd_err) == pytest.approx(hw.encoder.velocity_std, rel=0.1)
     assert np.std(gyro_err) == pytest.approx(hw.imu.gyro_std, rel=0.1)
@@ -81,35 +78,28 @@ def test_sensor_noise_matches_configured_std(config):
 
 
 def test_encoder_quantisation(config):
-    em = Emulator(config, "stand", seed=1)
-    try:
+    with Emulator(config, "stand", seed=1) as em:
         em.reset()
         q = np.array([em.sensor_packet().joint_position for _ in range(50)])
-    finally:
-        em.close()
     steps = q / config.hardware.encoder.position_resolution
     assert np.max(np.abs(steps - np.round(steps))) < 1e-6
 
 
 def test_torque_saturates_at_the_actuator_limit(config):
-    em = Emulator(config, "stand", seed=0)
-    try:
+    with Emulator(config, "stand", seed=0) as em:
         packet = em.reset()
         em.arm()
         limit = np.array([j.effort_limit for j in config.robot.actuated_joints])
         tau = np.where(np.arange(18) % 2 == 0, 10.0, -10.0) * limit
         packet = em.tick(JointCommand(seq=packet.seq, tau_ff=tau))
         packet = em.tick(JointCommand(seq=packet.seq, tau_ff=tau))
-    finally:
-        em.close()
     assert packet.drive_mode == DriveMode.ARMED
     assert np.array_equal(np.abs(packet.joint_torque), limit)
     assert np.array_equal(np.sign(packet.joint_torque), np.sign(tau))
 
 
 def test_in_process_watchdog_and_rearm(config):
-    em = Emulator(config, "stand", seed=0)
-    try:
+    with Emulator(config, "stand", seed=0) as em:
         packet = em.reset()
         em.arm()
         for _ in range(5):
@@ -120,18 +110,13 @@ def test_in_process_watchdog_and_rearm(config):
         assert em.watchdog_trips == 1
         em.arm()
         assert em.tick(JointCommand(seq=em.seq)).drive_mode == DriveMode.ARMED
-    finally:
-        em.close()
 
 
 def test_oracle_state_noise(config):
-    em = Emulator(config, "stand", seed=2)
-    try:
+    with Emulator(config, "stand", seed=2) as em:
         em.reset()
         truth = em.ground_truth()
         states = [em.oracle_state() for _ in range(4000)]
-    finally:
-        em.close()
     oracle = config.hardware.oracle
     position = np.array([s.base_position for s in states]) - truth.base_position
     velocity = np.array([s.base_linear_velocity for s in states]) - truth.base_linear_velocity
@@ -139,25 +124,26 @@ def test_oracle_state_noise(config):
     assert np.std(velocity) == pytest.approx(oracle.velocity_std, rel=0.1)
 
 
-@pytest.mark.parametrize("name", ["stand", "walk", "push", "wavefield", "slope"])
-def test_every_scenario_starts_standing_on_its_terrain(config, name):
-    em = Emulator(config, name, seed=0)
-    try:
+def test_every_scenario_starts_standing_on_its_terrain(config, shipped_scenario):
+    with Emulator(config, shipped_scenario, seed=0) as em:
         packet = em.reset()
         em.arm()
         for _ in range(50):
-            packet = em.tick(JointCommand(seq=packet.seq, q_des=config.robot.nominal_joint_vector(),
-                                          kp=np.full(18, 600.0), kd=np.full(18, 10.0)))
+            packet = em.tick(stand_command(config, packet))
         truth = em.ground_truth()
         assert truth.contact.tolist() == [1.0, 1.0] and not em.fallen
         assert em.velocity_command().forward == em.scenario.velocity_at(em.time).forward
-    finally:
-        em.close()
+
+
+def test_leaving_the_with_block_disconnects_also_on_an_error(config):
+    with pytest.raises(RuntimeError, match="the test body failed"), Emulator(config, "stand") as em:
+        client = em.client
+        raise RuntimeError("the test body failed")
+    assert em.client is None and not pybullet.isConnected(client)
 
 
 def test_commands_the_drivers_cannot_take_are_refused(config):
-    em = Emulator(config, "stand", seed=0)
-    try:
+    with Emulator(config, "stand", seed=0) as em:
         em.reset()
         em.arm()
         bad_gain = JointCommand(seq=1, kp=np.full(18, -1.0))
@@ -169,5 +155,3 @@ def test_commands_the_drivers_cannot_take_are_refused(config):
         assert em.receive(JointCommand(seq=4)) and not em.receive(JointCommand(seq=4))  # stale
         em.tick()
         assert np.isfinite(em.ground_truth().base_position).all()
-    finally:
-        em.close()
