@@ -36,30 +36,37 @@ def test_walking_alternates_single_support_without_double_support(gait_cfg):
     np.testing.assert_allclose(durations, gait_cfg.stance_duration + gait_cfg.late_touchdown_time, atol=2 * dt)
 
 
-def test_early_touchdown_ends_the_step_and_a_stop_request_comes_to_stand(gait_cfg):
+def _step_to_touchdown(gait, dt: float, swing_height: float, blocked: bool) -> float:
+    """Advance a walking gait by dt (s) until the next touchdown; the time it took, s."""
+    t = 0.0
+    while not gait.advance(dt, 1.0, swing_height=swing_height, want_stop=False, blocked=blocked):
+        t += dt
+    return t
+
+
+@pytest.mark.parametrize("swing, swing_height, blocked", [
+    pytest.param("right", 0.0, False, id="sole-on-the-ground-all-the-time"),
+    # A crest above the estimated plane: the sole stays 2 cm up, held above its target.
+    pytest.param("left", 0.02, True, id="sole-blocked-above-the-plane"),
+])
+def test_early_touchdown_ends_the_step_but_not_before_the_early_phase(gait_cfg, swing, swing_height, blocked):
+    gait = GaitScheduler(gait_cfg)
+    gait.start_walking(swing, k=1.0)
+    duration = gait.phase().duration
+    dt = 0.002
+    t = _step_to_touchdown(gait, dt, swing_height, blocked)
+    assert abs(t - gait_cfg.early_touchdown_phase * duration) < 2 * dt  # early, not the late extension
+    assert gait.phase().stance == swing  # the feet swapped
+
+
+def test_a_stop_request_after_a_touchdown_comes_to_stand(gait_cfg):
     gait = GaitScheduler(gait_cfg)
     gait.start_walking("right", k=1.0)
-    duration = gait.phase().duration
-    t, dt = 0.0, 0.002
-    while not gait.advance(dt, 1.0, swing_height=0.0, want_stop=False):  # foot on the ground all the time
-        t += dt
-    assert abs(t - gait_cfg.early_touchdown_phase * duration) < 2 * dt  # not before the early phase
-    assert gait.phase().stance == "right"  # the feet swapped
+    dt = 0.002
+    _step_to_touchdown(gait, dt, swing_height=0.0, blocked=False)
     while not gait.advance(dt, 1.0, swing_height=0.0, want_stop=True):
         pass
     assert gait.phase().mode == STAND
-
-
-def test_a_foot_blocked_above_the_plane_lands_early_but_not_before_the_early_phase(gait_cfg):
-    # A crest above the estimated plane: the sole stays 2 cm up, held above its target.
-    gait = GaitScheduler(gait_cfg)
-    gait.start_walking("left", k=1.0)
-    duration = gait.phase().duration
-    t, dt = 0.0, 0.002
-    while not gait.advance(dt, 1.0, swing_height=0.02, want_stop=False, blocked=True):
-        t += dt
-    assert abs(t - gait_cfg.early_touchdown_phase * duration) < 2 * dt  # early, not the late extension
-    assert gait.phase().stance == "left"
 
 
 def test_eta_marks_the_stages_holding_touchdowns(gait_cfg):

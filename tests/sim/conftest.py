@@ -40,6 +40,14 @@ class SimProcess:
                                         cwd=config_dir.parent)
         self.client = HardwareClient(self.config.hardware.link, connect=[via or self.endpoint], tools=tools)
 
+    def stand_until(self, packet, seq: int):
+        """Answer every sensor packet from `packet` on with the PD stander until packet `seq`
+        has come; returns that packet."""
+        while packet.seq < seq:
+            self.client.send(stand_command(self.config, packet))
+            packet = self.client.next_packet()
+        return packet
+
     def finish(self, timeout: float = 60.0) -> dict:
         """Wait for the emulator to end; its outcome (the last stdout line, JSON)."""
         out, err = self.process.communicate(timeout=timeout)

@@ -42,9 +42,7 @@ def test_pd_stander_holds_the_robot_up(tmp_path, config_copy, sim_process):
 
     subs = [subscribe(sim.client.session, getattr(sim.client.keys, name), count(name)) for name in counts]
     packet = _arm_and_first_packet(sim)
-    while packet.seq < 1500:
-        sim.client.send(stand_command(sim.config, packet))
-        packet = sim.client.next_packet()
+    packet = sim.stand_until(packet, 1500)
     truth = _telemetry_of(sim, "ground_truth", packet.seq - packet.seq % sim.config.hardware.ticks_per_telemetry)
     outcome = sim.finish()
     for sub in subs:
@@ -94,9 +92,7 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_pro
     sim = sim_process(config_dir, "stand", "--duration", "1", "--log", str(tmp_path / "w.npz"))
     hw = sim.config.hardware
     packet = _arm_and_first_packet(sim)
-    while packet.seq < 40:
-        sim.client.send(stand_command(sim.config, packet))
-        packet = sim.client.next_packet()
+    packet = sim.stand_until(packet, 40)
     last_sent = packet.seq - 1
     while packet.drive_mode == DriveMode.ARMED:  # silence: the emulator ticks on lockstep timeouts
         packet = sim.client.next_packet()
@@ -119,9 +115,7 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_pro
     while packet.drive_mode != DriveMode.ARMED:
         sim.client.send(stand_command(sim.config, packet))
         packet = sim.client.next_packet()
-    while packet.seq < 500:  # to the end of the run (1 s)
-        sim.client.send(stand_command(sim.config, packet))
-        packet = sim.client.next_packet()
+    packet = sim.stand_until(packet, 500)  # to the end of the run (1 s)
     outcome = sim.finish()
     assert outcome["watchdog_trips"] == 1
     assert any("watchdog" in text for text in read_log(tmp_path / "w.npz")["event"]["text"])
@@ -153,10 +147,7 @@ def _lockstep_log(tmp_path, config_copy, sim_process, name, seed):
     path = tmp_path / f"{name}.npz"
     sim = sim_process(config_dir, "push", "--duration", "1.1", "--seed", str(seed), "--log", str(path),
                       tools=False)
-    packet = _arm_and_first_packet(sim)
-    while packet.seq < 550:
-        sim.client.send(stand_command(sim.config, packet))
-        packet = sim.client.next_packet()
+    sim.stand_until(_arm_and_first_packet(sim), 550)
     sim.finish()
     return path
 
@@ -184,10 +175,7 @@ def test_through_a_router_in_client_mode(config_copy, sim_process):
     try:
         assert "listening" in router.stdout.readline()
         sim = sim_process(config_dir, "stand", "--duration", "0.2", via=router_endpoint)
-        packet = _arm_and_first_packet(sim)
-        while packet.seq < 100:
-            sim.client.send(stand_command(sim.config, packet))
-            packet = sim.client.next_packet()
+        sim.stand_until(_arm_and_first_packet(sim), 100)
         outcome = sim.finish()
     finally:
         router.kill()
