@@ -49,7 +49,8 @@ class ConfigCopy:
     def edit(self, file: str, changes: dict[str, Any]) -> None:
         """Give each dotted key of `file` (`foot.toe_length`, `link[0].mass`) its new value: a
         callable is applied to the key's current value, None removes the key (TOML has no null).
-        The table that holds the key must exist; the key itself may be new."""
+        The table that holds the key must exist; the key itself may be new. The rewritten file
+        keeps no comments (it is a test's throwaway copy)."""
         data = self.read(file)
         for dotted, value in changes.items():
             *parents, last = _key_path(dotted)
