@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 
-from stepmpc.runtime.lmpc import LmpcStatus
+from stepmpc.lmpc_abi import LmpcStatus
 
 
 def test_failed_solve_returns_the_previous_plan_unchanged(solver, problems):

@@ -8,6 +8,7 @@ import pytest
 
 from stepmpc.config.scenario import load_scenario
 from stepmpc.messages import VelocityCommand
+from stepmpc.runtime.stepping import STRATEGIES
 
 from runtime_closed_loop import run
 
@@ -16,8 +17,19 @@ def after(t0: float, **velocity):
     return lambda t: VelocityCommand(**velocity) if t >= t0 else VelocityCommand()
 
 
-def test_stands_with_the_torso_at_its_nominal_height(config, robot_model):
-    result = run(config, "stand", 3.0)
+# What each stepping strategy is held to (velocities m/s, yaw rate rad/s), measured over the last
+# seconds of each run (the capture-point baselines of Ding et al. 2022, sec. IV, and the LMPC).
+TOLERANCE = {
+    "cp-bounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
+    "cp-unbounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
+    "lmpc": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
+}
+strategies = pytest.mark.parametrize("strategy", STRATEGIES)
+
+
+@strategies
+def test_stands_with_the_torso_at_its_nominal_height(config, robot_model, strategy):
+    result = run(config, "stand", 3.0, strategy)
     assert result.fall is None
     nominal = robot_model.nominal_configuration[2]
     assert np.abs(result.base[:, 2] - nominal).max() < 0.02
@@ -27,37 +39,45 @@ def test_stands_with_the_torso_at_its_nominal_height(config, robot_model):
     assert np.abs(result.est_com - result.com).max() < 0.01
 
 
-def test_walks_forward_at_the_commanded_half_metre_per_second(config):
-    result = run(config, "walk", 7.0)  # the scenario commands 0.5 m/s from t = 1 s
+@strategies
+def test_walks_forward_at_the_commanded_half_metre_per_second(config, strategy):
+    tolerance = TOLERANCE[strategy]
+    result = run(config, "walk", 7.0, strategy)  # the scenario commands 0.5 m/s from t = 1 s
     assert result.fall is None, result.fall
     velocity = result.mean_velocity(4.0, 7.0)
-    assert abs(velocity[0] - 0.5) < 0.05, velocity
-    assert abs(velocity[1]) < 0.05, velocity
+    assert abs(velocity[0] - 0.5) < tolerance["forward"], velocity
+    assert abs(velocity[1]) < tolerance["drift"], velocity
     # The estimator (encoders and IMU only) against the emulator's ground truth: leg odometry
     # drifts (a few cm over the 2.7 m walked), its velocity stays close.
     assert np.abs(result.est_com - result.com).max() < 0.1
     assert np.sqrt(np.mean((result.est_com_velocity - result.com_velocity) ** 2)) < 0.05
-    assert result.controller.counters.qp_failures < 0.01 * len(result.time)  # rare, and covered by the fallback
+    counters = result.controller.counters
+    assert counters.qp_failures < 0.01 * len(result.time)  # rare, and covered by the fallback
+    assert counters.lmpc_failures < 0.02 * max(len(counters.lmpc_solve_us), 1)
 
 
+@strategies
 @pytest.mark.parametrize("lateral", [0.2, -0.2])
-def test_walks_sideways(config, lateral):
-    result = run(config, "stand", 6.0, command=after(0.5, lateral=lateral))
+def test_walks_sideways(config, strategy, lateral):
+    tolerance = TOLERANCE[strategy]
+    result = run(config, "stand", 6.0, strategy, command=after(0.5, lateral=lateral))
     assert result.fall is None, result.fall
     velocity = result.mean_velocity(3.0, 6.0)
-    assert abs(velocity[1] - lateral) < 0.1 * abs(lateral), velocity
-    assert abs(velocity[0]) < 0.05, velocity
+    assert abs(velocity[1] - lateral) < tolerance["lateral"], velocity
+    assert abs(velocity[0]) < tolerance["drift"], velocity
 
 
-def test_turns_on_the_spot(config):
-    result = run(config, "stand", 6.0, command=after(0.5, yaw_rate=0.4))
+@strategies
+def test_turns_on_the_spot(config, strategy):
+    result = run(config, "stand", 6.0, strategy, command=after(0.5, yaw_rate=0.4))
     assert result.fall is None, result.fall
-    assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < 0.04
+    assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < TOLERANCE[strategy]["yaw_rate"]
     assert np.linalg.norm(result.mean_velocity(3.0, 6.0)) < 0.1
 
 
-def test_comes_to_stand_when_the_command_returns_to_zero(config):
-    result = run(config, "stand", 6.0, command=lambda t: VelocityCommand(forward=0.4) if 0.5 <= t < 2.5
+@strategies
+def test_comes_to_stand_when_the_command_returns_to_zero(config, strategy):
+    result = run(config, "stand", 6.0, strategy, command=lambda t: VelocityCommand(forward=0.4) if 0.5 <= t < 2.5
                  else VelocityCommand())
     assert result.fall is None, result.fall
     assert result.controller.counters.touchdowns > 4  # it walked
@@ -65,9 +85,10 @@ def test_comes_to_stand_when_the_command_returns_to_zero(config):
     assert np.linalg.norm(result.mean_velocity(5.0, 6.0)) < 0.01
 
 
-def test_recovers_from_the_papers_push_by_stepping(config):
+@strategies
+def test_recovers_from_the_papers_push_by_stepping(config, strategy):
     # 140 N forward for 0.2 s at the top of the torso from t = 1 s (28 N s), zero velocity command.
-    result = run(config, "push", 3.5, strategy="cp-bounded")
+    result = run(config, "push", 3.5, strategy)
     assert result.fall is None, result.fall
     assert result.controller.counters.touchdowns >= 2  # it had to step
     assert result.base[:, 0].max() > 0.3  # and was pushed well beyond its feet
@@ -75,25 +96,7 @@ def test_recovers_from_the_papers_push_by_stepping(config):
     assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02
 
 
-# The paper's controller: the LMPC plans the CoM, the stance wrench and the step (Ding et al. 2022,
-# sec. II; standing is double support, without the LMPC).
-def test_lmpc_stands_with_the_torso_at_its_nominal_height(config, robot_model):
-    result = run(config, "stand", 3.0, strategy="lmpc")
-    assert result.fall is None
-    assert np.abs(result.base[:, 2] - robot_model.nominal_configuration[2]).max() < 0.02
-    assert result.controller.counters.touchdowns == 0
-
-
-def test_lmpc_walks_forward_at_the_commanded_half_metre_per_second(config):
-    result = run(config, "walk", 7.0, strategy="lmpc")  # 0.5 m/s from t = 1 s
-    assert result.fall is None, result.fall
-    velocity = result.mean_velocity(4.0, 7.0)
-    assert abs(velocity[0] - 0.5) < 0.05, velocity
-    assert abs(velocity[1]) < 0.05, velocity
-    counters = result.controller.counters
-    assert counters.lmpc_failures < 0.02 * len(counters.lmpc_solve_us)
-
-
+# The LMPC's own: plans solved on a worker thread, and the standing push after a walk.
 def test_lmpc_walks_with_its_plans_solved_beside_the_tick(config):
     # As in realtime sessions (and on the robot): each plan is adopted when its worker-thread solve
     # finishes, a wall-clock-dependent number of ticks after its state.
@@ -103,30 +106,6 @@ def test_lmpc_walks_with_its_plans_solved_beside_the_tick(config):
     assert abs(velocity[0] - 0.5) < 0.05, velocity
     counters = result.controller.counters
     assert len(counters.lmpc_solve_us) > 200 and counters.lmpc_failures < 0.02 * len(counters.lmpc_solve_us)
-
-
-def test_lmpc_walks_sideways(config):
-    result = run(config, "stand", 6.0, strategy="lmpc", command=after(0.5, lateral=0.2))
-    assert result.fall is None, result.fall
-    velocity = result.mean_velocity(3.0, 6.0)
-    assert abs(velocity[1] - 0.2) < 0.02, velocity
-    assert abs(velocity[0]) < 0.05, velocity
-
-
-def test_lmpc_turns_on_the_spot(config):
-    result = run(config, "stand", 6.0, strategy="lmpc", command=after(0.5, yaw_rate=0.4))
-    assert result.fall is None, result.fall
-    assert abs(result.mean_yaw_rate(3.0, 6.0) - 0.4) < 0.04
-    assert np.linalg.norm(result.mean_velocity(3.0, 6.0)) < 0.1
-
-
-def test_lmpc_recovers_from_the_papers_push_by_stepping(config):
-    result = run(config, "push", 3.5, strategy="lmpc")  # 28 N s forward at t = 1 s, zero command
-    assert result.fall is None, result.fall
-    assert result.controller.counters.touchdowns >= 2
-    assert result.base[:, 0].max() > 0.3
-    assert result.controller.gait.mode == "stand"
-    assert np.linalg.norm(result.mean_velocity(3.0, 3.5)) < 0.02
 
 
 def test_lmpc_recovers_from_the_papers_push_after_walking_to_a_stop(config):
