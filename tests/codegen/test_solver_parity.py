@@ -33,10 +33,9 @@ def test_embedded_equals_osqp_python(solved):
 
 
 # Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-6 (on
-# the equilibrated QP) over these 200 problems, measured: CoM positions <= 3.3e-5 m, steps
-# <= 1.5e-4 m, angular rates <= 2.8e-3 rad/s, forces <= 0.2 N, objective <= 1e-6 relative. The
-# issue's 1e-4 holds for CoM positions, orientations and the steps' median, not for every
-# component: these bounds document that, and fail if the solver gets worse.
+# the equilibrated QP) over these 200 problems, measured 2026-12-16: CoM positions <= 3.3e-5 m,
+# steps <= 1.4e-5 m, angular rates <= 8.6e-4 rad/s, forces <= 0.2 N, objective <= 1.8e-6 relative.
+# The bounds below sit above these and fail if the solver gets worse.
 OBJECTIVE_REL_MAX = 1e-5
 COM_POSITION_M_MAX = 1e-4
 STATE_MAX = 5e-3
