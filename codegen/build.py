@@ -1,7 +1,9 @@
 """`stepmpc build`: compile generated/ with CMake, natively or for aarch64 (Debian's cross gcc).
 
-The build directory is build/lmpc-<target> (gitignored; the layout is `stepmpc.lmpc_library`'s). A stamp file holds the hash of the
-generated tree it was built from, so `ensure_built` rebuilds exactly when generated/ changed.
+The build directory is BUILD_ROOT/lmpc-<target> (the checkout's gitignored build/, or for an installed
+package the user's cache dir: `stepmpc.paths`; the layout is `stepmpc.lmpc_library`'s). A stamp file
+holds the hash of the generated tree it was built from, so `ensure_built` rebuilds exactly when
+generated/ changed.
 """
 
 from __future__ import annotations

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from stepmpc.config import REPO_ROOT, Config, to_plain
+from stepmpc.config import Config, to_plain
+from stepmpc.paths import MANIFEST, source_file
 
-GENERATED_DIR = REPO_ROOT / "generated"
 C_TEMPLATES = Path(__file__).resolve().parent / "c"
-MANIFEST = "manifest.json"
 PREFIX = "stepmpc_lmpc"
-# Every source whose content shapes the output; editing one makes generated/ stale.
+# Every source whose content shapes the output; editing one makes generated/ stale. Named by
+# their checkout paths (the manifest's keys), read where this installation holds them.
 SOURCES = [
     "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "core/lmpc_abi.py",
     "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c",
@@ -91,7 +91,7 @@ def input_record(config: Config, body) -> dict:
         "config.robot": _sha256(json.dumps(to_plain(config.robot), sort_keys=True).encode()),
         "rigid_body": _sha256(json.dumps([repr(body.mass), repr(body.com_height),
                                           [repr(v) for v in body.inertia.ravel()]]).encode()),
-        **{f"source:{name}": _sha256((REPO_ROOT / name).read_bytes()) for name in SOURCES},
+        **{f"source:{name}": _sha256(source_file(name).read_bytes()) for name in SOURCES},
         **{f"tool:{k}": v for k, v in tool_versions().items()},
     }
     return {"input_hash": _sha256(json.dumps(parts, sort_keys=True).encode()), "inputs": parts}
@@ -280,7 +280,7 @@ class Report:
                 f"{self.size_bytes / 1e3:.0f} kB in {self.seconds:.1f} s (input hash {self.input_hash[:12]})")
 
 
-def generate(config: Config, output: Path = GENERATED_DIR) -> Report:
+def generate(config: Config, output: Path) -> Report:
     """Run every stage and replace `output` by the freshly generated tree."""
     start = time.perf_counter()
     body = check_consistency(config)
@@ -308,14 +308,14 @@ def generate(config: Config, output: Path = GENERATED_DIR) -> Report:
                   time.perf_counter() - start, record["input_hash"], size)
 
 
-def read_manifest(output: Path = GENERATED_DIR) -> dict:
+def read_manifest(output: Path) -> dict:
     path = Path(output) / MANIFEST
     if not path.exists():
         raise StaleError(f"{path} is missing: run `stepmpc codegen`")
     return json.loads(path.read_text())
 
 
-def check(config: Config, output: Path = GENERATED_DIR) -> str:
+def check(config: Config, output: Path) -> str:
     """Raise StaleError naming what changed if `output` is not what `generate` would write for
     the current inputs (or was edited by hand); return the input hash otherwise."""
     manifest = read_manifest(output)

@@ -1,6 +1,7 @@
 """Where the LMPC's shared library is built, and how a process finds the one built from the
 current generated tree, without building anything (`stepmpc build`, in `stepmpc.codegen.build`,
-writes this layout; the runtime only reads it).
+writes this layout; the runtime only reads it). The default tree and BUILD_ROOT are
+`stepmpc.paths`': the checkout's generated/ and build/, or for an installed package the user's.
 
     BUILD_ROOT/lmpc-TARGET/                       the CMake build of generated/ for TARGET
     BUILD_ROOT/lmpc-TARGET/stepmpc-build-stamp    JSON {source, stamp}: the tree it was built from
@@ -15,13 +16,11 @@ import hashlib
 import json
 from pathlib import Path
 
-from .config import REPO_ROOT
+from . import paths
 
 TARGETS = ("native", "aarch64")
 STAMP = "stepmpc-build-stamp"
 SHARED_LIBRARY = "libstepmpc_lmpc.so"
-DEFAULT_GENERATED = REPO_ROOT / "generated"
-DEFAULT_BUILD_ROOT = REPO_ROOT / "build"
 
 
 class LibraryNotBuilt(RuntimeError):
@@ -29,17 +28,17 @@ class LibraryNotBuilt(RuntimeError):
 
 
 def generated_dir(source: Path | None = None) -> Path:
-    return Path(source or DEFAULT_GENERATED).resolve()
+    return Path(source or paths.generated_dir()).resolve()
 
 
 def build_dir(target: str, build_root: Path | None = None) -> Path:
-    return Path(build_root or DEFAULT_BUILD_ROOT) / f"lmpc-{target}"
+    return Path(build_root or paths.build_root()) / f"lmpc-{target}"
 
 
 def source_stamp(source: Path) -> str:
     """Hash of the generated tree (its manifest lists every file's hash) and of where it is.
     FileNotFoundError if the tree has no manifest."""
-    manifest = Path(source) / "manifest.json"
+    manifest = Path(source) / paths.MANIFEST
     if not manifest.exists():
         raise FileNotFoundError(f"{manifest} is missing: run `stepmpc codegen` first")
     return hashlib.sha256(manifest.read_bytes() + str(Path(source).resolve()).encode()).hexdigest()

@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from stepmpc.config import REPO_ROOT
+from stepmpc import __version__
+from stepmpc.paths import REPO_ROOT
 
 MANIFEST = "experiment.json"
 
@@ -33,7 +34,11 @@ def machine() -> dict[str, Any]:
 
 
 def code_version() -> str:
-    """The repository's commit, with '+dirty' when files differ from it ('unknown' outside git)."""
+    """The checkout's commit, with '+dirty' when files differ from it ('unknown' outside git); an
+    installed package's version ('stepmpc 0.1.0'), where git would find whatever repository the
+    environment happens to sit in."""
+    if REPO_ROOT is None:
+        return f"stepmpc {__version__}"
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True,
                                 text=True, check=True).stdout.strip()

@@ -1,7 +1,7 @@
 """Configuration of the whole product, one TOML file per section in a config directory.
 
-`load_config()` reads every section from the config directory (default: the repository's
-`config/`, or `$STEPMPC_CONFIG`) into typed, validated dataclasses; see `loader` for the rules.
+`load_config()` reads every section from the config directory (default: `$STEPMPC_CONFIG`, else
+the shipped configuration, `stepmpc.paths.default_config_dir()`) into typed, validated dataclasses; see `loader` for the rules.
 Each process loads only what it needs with `load_section(name)`.
 
 Layers: the files of the config directory, then overrides `SECTION.KEY[.KEY...]=VALUE` (VALUE in
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..paths import REPO_ROOT, default_config_dir
 from .loader import ConfigError, build_section, read_toml, to_plain
 from .estimator import EstimatorConfig
 from .gait import GaitConfig
@@ -28,8 +29,6 @@ from .hardware import HardwareConfig
 from .lmpc import LmpcConfig
 from .robot import RobotConfig
 from .tsc import TscConfig
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 # section name -> (file name in the config directory, dataclass)
 SECTIONS: dict[str, tuple[str, type]] = {
@@ -43,11 +42,12 @@ SECTIONS: dict[str, tuple[str, type]] = {
 
 
 def config_dir(override: str | os.PathLike | None = None) -> Path:
-    """The config directory: `override`, else $STEPMPC_CONFIG, else the repository's config/."""
+    """The config directory: `override`, else $STEPMPC_CONFIG, else the shipped configuration
+    (the checkout's config/, or the installed package's)."""
     if override is not None:
         return Path(override)
     env = os.environ.get("STEPMPC_CONFIG")
-    return Path(env) if env else REPO_ROOT / "config"
+    return Path(env) if env else default_config_dir()
 
 
 OVERRIDES_ENV = "STEPMPC_SET"

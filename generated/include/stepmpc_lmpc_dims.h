@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash b2ed135286631585f3891dc16a33d1f79489ba4a5492e9a3bd86e6025ea9bf74. */
+ * Input hash 1cf5adacf0d381f578e0a58869583766df92cbe2f3b0f1412361d02cca5f8a80. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
