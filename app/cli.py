@@ -34,7 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Humanoid walking with footstep adaptation via linear MPC (Ding et al. 2022).",
     )
     parser.add_argument("--config", metavar="DIR", default=None,
-                        help="configuration directory (default: $STEPMPC_CONFIG or the repository's config/)")
+                        help="configuration directory (default: $STEPMPC_CONFIG, else the shipped configuration: "
+                             "the checkout's config/ or the installed package's; `stepmpc config init DIR` "
+                             "copies it to edit)")
     parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="overrides",
                         help="override a configuration value (TOML syntax, repeatable), e.g. "
                              "--set gait.adaptive_frequency.enabled=false; processes a session starts inherit it")

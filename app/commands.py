@@ -1,13 +1,17 @@
-"""Core subcommands: `stepmpc model` and `stepmpc config show`."""
+"""Core subcommands: `stepmpc model`, `stepmpc config show` and `stepmpc config init`."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from stepmpc.config import load_config, load_section, to_plain
+from stepmpc.paths import default_config_dir
 
 MASS_TOLERANCE_REL = 1e-6
 COM_TOLERANCE_M = 1e-4
@@ -24,6 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show = config_sub.add_parser("show", help="print the resolved, validated configuration as JSON")
     show.add_argument("section", nargs="?", default=None, help="only this section (e.g. robot)")
     show.set_defaults(func=run_config_show)
+    init = config_sub.add_parser("init", help="copy the default configuration into DIR to edit "
+                                              "(then --config DIR or STEPMPC_CONFIG=DIR)")
+    init.add_argument("directory", metavar="DIR", help="a new or empty directory")
+    init.set_defaults(func=run_config_init)
 
 
 def compare_engines(robot) -> dict:
@@ -117,4 +125,31 @@ def run_config_show(args) -> int:
     else:
         sections = {args.section: load_section(args.section, args.config)}
     print(json.dumps({name: to_plain(value) for name, value in sections.items()}, indent=2))
+    return 0
+
+
+def init_config(directory: Path) -> list[Path]:
+    """Copy every file of the default configuration (scenarios included) into `directory`, which
+    must be new or empty; return the copies. ValueError naming the directory otherwise."""
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise ValueError(f"{directory} exists and is not a directory")
+    if directory.is_dir() and any(directory.iterdir()):
+        raise ValueError(f"{directory} is not empty; give a new or empty directory")
+    # copyfile, not copy2: an installed package's files may be read-only, the user's copy must not be.
+    shutil.copytree(default_config_dir(), directory, copy_function=shutil.copyfile, dirs_exist_ok=True)
+    return sorted(p for p in directory.rglob("*") if p.is_file())
+
+
+def run_config_init(args) -> int:
+    try:
+        copied = init_config(Path(args.directory))
+    except ValueError as err:
+        print(f"stepmpc config init: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"stepmpc config init: cannot write {args.directory}: {err.strerror}", file=sys.stderr)
+        return 2
+    print(f"stepmpc config init: {len(copied)} files of the default configuration ({default_config_dir()}) "
+          f"copied to {args.directory}; use it with --config {args.directory} or STEPMPC_CONFIG={args.directory}")
     return 0
