@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,28 +38,23 @@ from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
 from stepmpc.model import GRAVITY, SIDES, RobotModel, yaw_of
 
 from .agf import AdaptiveGaitFrequency
+from .counters import ControllerCounters
 from .estimator import EstimatedState, StateEstimator
 from .gait import STAND, WALK, GaitPhase, GaitScheduler
-from .lmpc_worker import PlanWorker
-from .planner import LmpcPlanner, PlanSample, nominal_steps
-from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
+from .geometry import StanceGeometry
+from .lmpc_stepping import LmpcStepping
+from .stepping import STRATEGIES, capture_point, heading_matrix
+from .strategy import CapturePointStepping, SteppingStrategy, StrategySetup
 from .swing import swing_target, yaw_rotation
 from .terrain import TerrainEstimator
+from .tick import Tick
 from .tsc import FootTarget, TaskSpaceController, TscReference, static_wrenches
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
 
-
-@dataclass
-class ControllerCounters:
-    """What the session summary reports: fault counts and compute samples (microseconds)."""
-
-    qp_failures: int = 0  # TSC QPs that failed: previous torques sent again
-    lmpc_failures: int = 0  # LMPC solves not usable: previous plan kept
-    rejected_packets: int = 0
-    touchdowns: int = 0
-    tsc_us: list[float] = field(default_factory=list)
-    lmpc_solve_us: list[float] = field(default_factory=list)
+# The stepping strategies by name (the names are `stepping.STRATEGIES`, for the command lines).
+STEPPING = {"lmpc": LmpcStepping.build, "cp-unbounded": CapturePointStepping.unbounded,
+            "cp-bounded": CapturePointStepping.bounded}
 
 
 class Controller:
@@ -70,7 +64,7 @@ class Controller:
 
     def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False,
                  lmpc_library: Path | None = None):
-        if strategy not in STRATEGIES:
+        if strategy not in STEPPING:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         self.strategy = strategy
         self.model = RobotModel(config.robot)
@@ -82,19 +76,13 @@ class Controller:
         self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
         self.tsc = TaskSpaceController(self.model, config.tsc)
         self.counters = ControllerCounters()
-        nominal = self.model.nominal_configuration
-        self.nominal_joints = nominal[7:].copy()
-        self.com_height = float(self.model.com(nominal)[2])  # above the ground, nominal stance
-        soles = {side: self.model.foot_placement(nominal, side).translation for side in SIDES}
-        self.step_width = float(soles["left"][1] - soles["right"][1])
-        foot = config.robot.foot
-        self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
-        self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length, lmpc_library)
-                        if strategy == "lmpc" else None)
-        self._worker = PlanWorker(self.planner.solver) if lmpc_thread and self.planner is not None else None
-        self._walk_sequence = 0  # counts walking sequences: a plan solved for an ended one is dropped
-        self._planned_stance: str | None = None  # the stance foot of the current plan
-        self._last_plan_time = -np.inf
+        self.nominal_joints = self.model.nominal_configuration[7:].copy()
+        geometry = StanceGeometry.of(self.model, config.robot.foot)
+        self.com_height = geometry.com_height
+        self.step_width = geometry.step_width
+        self.support_centre = geometry.support_centre
+        self.stepping: SteppingStrategy = STEPPING[strategy](
+            StrategySetup(config, self.model, geometry, self.gait, self.counters, lmpc_thread, lmpc_library))
         self.k = 1.0
         self._data = self.model.model.createData()
         self._last_seq: int | None = None
@@ -112,9 +100,8 @@ class Controller:
         self.state: EstimatedState | None = None
 
     def close(self) -> None:
-        """Stop the LMPC worker thread, if any."""
-        if self._worker is not None:
-            self._worker.close()
+        """Stop the stepping strategy's threads, if any."""
+        self.stepping.close()
 
     # ----------------------------------------------------------------- packets
     def _acceptable(self, sensor: SensorPacket) -> bool:
@@ -146,8 +133,9 @@ class Controller:
             self.yaw_ref = float(yaw_of(state.rotation))
         self.yaw_ref += command.yaw_rate * dt
         k = self.k = self._gait_frequency(dt, sensor, state)
+        tick = Tick(sensor.hw_time, dt, k, state, command, self.yaw_ref, self.terrain.plane)
         phase = self._transitions(dt, k, state, command)
-        ref = self._reference(phase, state, command)
+        ref = self._reference(phase, state, command, tick)
         start = time.perf_counter_ns()
         result = self.tsc.solve(state.q, state.v, ref)
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
@@ -245,10 +233,6 @@ class Controller:
         """Height (m) of a world point above the estimated terrain plane, along the vertical."""
         return float(point[2] - self.terrain.plane.height(point[0], point[1]))
 
-    def _on_terrain(self, xy: np.ndarray) -> np.ndarray:
-        """The point of the estimated terrain plane above world (x, y), m."""
-        return np.array([xy[0], xy[1], self.terrain.plane.height(xy[0], xy[1])])
-
     def _com_height_reference(self, xy: np.ndarray) -> float:
         """CoM height reference (m, world) over (x, y): the nominal height above the plane."""
         return self.terrain.plane.height(xy[0], xy[1]) + self.com_height
@@ -271,10 +255,7 @@ class Controller:
     def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
         self._touchdowns = []
         self.velocity_trim[:] = 0.0
-        if self.planner is not None:  # a new walking sequence: linearise about the weight, not the last plan's end
-            self.planner.reset()
-            self._planned_stance = None
-            self._walk_sequence += 1
+        self.stepping.new_walking_sequence()
         self.gait.start_walking(side, k, reactive)
         self.lift_off = state.sole[side].copy()
         self.shift_side = None
@@ -308,15 +289,7 @@ class Controller:
         return np.array([xy[0], xy[1], self._com_height_reference(xy)])
 
     # ----------------------------------------------------------------- references
-    def _plan_step(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> np.ndarray:
-        stance = state.sole[phase.stance]
-        limit = self.gait_cfg.stride_limit if self.strategy == "cp-bounded" else None
-        xy = capture_point_step(state.com, state.com_velocity, stance, phase.swing, phase.remaining,
-                                phase.duration, np.array([command.forward, command.lateral]) + self.velocity_trim, self.yaw_ref,
-                                self.step_width, limit)
-        return self._on_terrain(xy)
-
-    def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> TscReference:
+    def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand, tick: Tick) -> TscReference:
         mass = self.model.total_mass
         torso = yaw_rotation(self.yaw_ref)
         omega_ref = np.array([0.0, 0.0, command.yaw_rate])
@@ -334,18 +307,14 @@ class Controller:
         com_pos = np.array([state.com[0], state.com[1], self._com_height_reference(state.com)])
         com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
         wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
-        self.step_target = self._plan_step(phase, state, command)
-        sample = self._lmpc(phase, state, command) if self.planner is not None else None
+        velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim
+        plan = self.stepping.plan(tick, phase, velocity_heading)
+        self.step_target = plan.target
+        sample = plan.sample
         if sample is not None:
             # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
             # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
             com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-            # The SRB model knows no legs: a step across the stance foot is clamped back (the
-            # stride limit's lateral_min), as are steps beyond the stride limit.
-            stance_xy, rot = stance[:2], heading_matrix(self.yaw_ref)
-            step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing,
-                                self.gait_cfg.stride_limit)
-            self.step_target = self._on_terrain(stance_xy + rot @ step)
         landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
         target = self.swing_target = swing_target(self.lift_off, self.step_target, landing_yaw, self.terrain.plane,
                                                   phase.elapsed, phase.duration, self.gait_cfg.swing_height,
@@ -353,61 +322,3 @@ class Controller:
         return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
                             torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
                             wrench={phase.stance: wrench}, swing={phase.swing: target})
-
-    def _linearisation_wrench(self, now: float) -> np.ndarray:
-        """u_t of eqs. (5)-(7) (N, N m; world, about the stance sole): the last plan's wrench now,
-        or the weight on the sole before the first plan. Not the TSC's last wrench: at a touchdown
-        that is the swing foot's zero, and linearising the SRB's (c - p_c) x F about F = 0 drops
-        the pendulum's coupling of CoM and torso rotation from the whole plan."""
-        sample = self.planner.sample(now)
-        if sample is not None:
-            return sample.wrench
-        return np.array([0.0, 0.0, self.model.total_mass * GRAVITY, 0.0, 0.0, 0.0])
-
-    def _lmpc(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> PlanSample | None:
-        """Re-plan every lmpc_period and at every touchdown; the plan's sample now (None: no plan
-        for this stance yet, the capture-point step stands in). With the worker thread, a plan
-        is adopted when its solve finishes, as the plan from its state's time."""
-        now = self._last_time
-        if self._worker is not None:
-            finished = self._worker.poll()
-            if finished is not None:
-                if finished.error is not None:
-                    raise finished.error  # bad parameters: a bug, as in the synchronous solve
-                state_time, stance, sequence = finished.tag
-                self.counters.lmpc_solve_us.append(finished.solve_us)
-                if sequence == self._walk_sequence:  # else: solved for a walk that has ended, not a plan
-                    self._took_plan(self.planner.adopt(finished.solution, finished.params, state_time), stance)
-        due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
-        if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
-            planner = self.planner
-            ts = planner.cfg.nominal_ts / self.k
-            velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as _plan_step
-            first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-            sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
-            params = planner.parameters(
-                state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
-                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
-                self.com_height, self.terrain.plane, self.yaw_ref, command.yaw_rate,
-                nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
-                              self.step_width, self.terrain.plane),
-                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
-            self._last_plan_time = now
-            if self._worker is not None:
-                self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())
-            else:
-                start = time.perf_counter_ns()
-                solution = planner.solve(params, now)
-                self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
-                self._took_plan(solution, phase.stance)
-        if self._planned_stance != phase.stance:
-            return None
-        return self.planner.sample(now)
-
-    def _took_plan(self, solution, stance: str) -> None:
-        """After the planner adopted (or refused) a finished solve: a usable one is the plan for
-        `stance`; one that is not is counted."""
-        if solution.status.usable:
-            self._planned_stance = stance
-        else:
-            self.counters.lmpc_failures += 1

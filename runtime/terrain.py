@@ -33,6 +33,14 @@ class TerrainPlane:
         nx, ny, nz = self.normal
         return (self.offset - nx * x - ny * y) / nz
 
+    def point_at(self, xy: np.ndarray) -> np.ndarray:
+        """The point of the plane above world (x, y), m."""
+        return np.array([xy[0], xy[1], self.height(xy[0], xy[1])])
+
+    def height_above(self, point: np.ndarray) -> float:
+        """Height (m) of a world point above the plane, along the vertical."""
+        return float(point[2] - self.height(point[0], point[1]))
+
     def slope_along(self, heading: float) -> float:
         """The plane's slope along the horizontal direction `heading` (rad from world x), rad,
         positive uphill."""

@@ -7,8 +7,9 @@ import pytest
 
 from stepmpc.messages import DriveMode, SensorPacket, VelocityCommand
 from stepmpc.model import GRAVITY, SIDES
-from stepmpc.runtime.controller import Controller
+from stepmpc.runtime.controller import STEPPING, Controller
 from stepmpc.runtime.estimator import StateEstimator
+from stepmpc.runtime.stepping import STRATEGIES
 
 
 def standing_packet(robot_model, seq: int, rng=None) -> SensorPacket:
@@ -79,6 +80,10 @@ def test_a_standing_robot_asked_to_walk_shifts_its_weight_first(config, robot_mo
 def test_unknown_strategy_is_refused(config):
     with pytest.raises(ValueError, match="cp-sideways"):
         Controller(config, "cp-sideways")
+
+
+def test_every_strategy_name_of_the_command_lines_has_a_stepping_strategy():
+    assert sorted(STEPPING) == sorted(STRATEGIES)
 
 
 def test_the_controller_never_imports_pybullet():

@@ -9,6 +9,7 @@ from stepmpc.runtime.controller import Controller
 from stepmpc.runtime.gait import GaitPhase
 from stepmpc.runtime.swing import landing_rotation, swing_target
 from stepmpc.runtime.terrain import FLAT, TerrainEstimator, TerrainPlane, tangent_plane
+from stepmpc.runtime.tick import Tick
 
 from test_controller import standing_packet
 
@@ -105,15 +106,13 @@ def test_the_swing_apex_clears_the_higher_of_lift_off_and_landing(landing_z):
 def test_the_capture_point_step_is_placed_on_the_estimated_plane(config, robot_model):
     controller = Controller(config, "cp-bounded")
     controller.step(standing_packet(robot_model, 1), VelocityCommand())
-    controller.yaw_ref = 0.0
-    controller.terrain.plane = plane = uphill(np.radians(8.0), through=controller.state.sole["right"])
+    state = controller.state
+    plane = uphill(np.radians(8.0), through=state.sole["right"])
     phase = GaitPhase("walk", "right", "left", 0.1, 0.3, {"right": True, "left": False})
-    flat_step = Controller(config, "cp-bounded")
-    flat_step.step(standing_packet(robot_model, 1), VelocityCommand())
-    flat_step.yaw_ref = 0.0
     command = VelocityCommand(forward=0.3)
-    step = controller._plan_step(phase, controller.state, command)
-    flat = flat_step._plan_step(phase, flat_step.state, command)
+    velocity_heading = np.array([command.forward, command.lateral])
+    step, flat = (controller.stepping.plan(Tick(0.002, 0.002, 1.0, state, command, 0.0, terrain), phase,
+                                           velocity_heading).target for terrain in (plane, FLAT))
     np.testing.assert_allclose(step[:2], flat[:2])  # the same capture point
     assert step[2] == pytest.approx(plane.height(step[0], step[1]), abs=1e-12)  # at the plane's height
     assert step[2] - flat[2] > 0.005  # ahead of the stance foot: up the slope
