@@ -1,0 +1,179 @@
+"""The gait supervisor: when the robot stands, walks or steps to recover, and the stride's trim.
+
+Standing, it holds the CoM over the middle of both feet's support; a velocity command starts
+walking after a weight shift over the first stance foot (in double support, until the capture
+point reaches the periodic gait's lift-off offset); a capture point outside the feet's support (a
+push) starts a short reactive step at once. Walking, it advances the gait schedule to each
+touchdown and comes to stand at one when standing can hold the robot. At each touchdown the mean
+CoM velocity over the stride just ended trims the stride's velocity command. Units SI; world frame
+x forward, y left, z up; offsets and velocities in the heading frame (the heading reference's yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from stepmpc.config.gait import GaitConfig
+from stepmpc.config.robot import Foot
+from stepmpc.messages import VelocityCommand
+from stepmpc.model import GRAVITY, SIDES
+
+from .counters import ControllerCounters
+from .estimator import EstimatedState
+from .gait import STAND, WALK, GaitPhase, GaitScheduler
+from .geometry import StanceGeometry
+from .stepping import capture_point, heading_matrix
+from .terrain import TerrainPlane
+from .tick import Tick
+from .tsc import FootTarget
+
+TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
+
+
+class GaitSupervisor:
+    """Drives `gait` from the estimate and the command; counts touchdowns in `counters`;
+    `on_walking_started` is called when a walking sequence starts from standing."""
+
+    def __init__(self, cfg: GaitConfig, foot: Foot, geometry: StanceGeometry, gait: GaitScheduler,
+                 counters: ControllerCounters, on_walking_started: Callable[[], None]):
+        self.cfg = cfg
+        self.foot = foot
+        self.geometry = geometry
+        self.gait = gait
+        self.counters = counters
+        self._on_walking_started = on_walking_started
+        self.stand_com: np.ndarray | None = None  # standing CoM reference, m, world
+        self.velocity_trim = np.zeros(2)  # heading frame, m/s: integral of the stepping's velocity error
+        self._touchdowns: list[tuple[float, np.ndarray]] = []  # time and CoM at the last touchdowns
+        self.shift_side: str | None = None  # the foot to lift once the stand-to-walk weight shift is done
+        self.lift_off: np.ndarray | None = None  # the swing sole where its swing began, m, world
+
+    def stride_velocity(self, command: VelocityCommand) -> np.ndarray:
+        """The (forward, lateral) velocity the stepping is asked for, heading frame, m/s: the
+        command plus the trim."""
+        return np.array([command.forward, command.lateral]) + self.velocity_trim
+
+    def update(self, tick: Tick, swing_target: FootTarget | None) -> GaitPhase:
+        """Advance the transitions by one tick; `swing_target` the swing foot's target of the last
+        walking tick (None before the first). Returns the gait phase the tick's references follow."""
+        gait, state, command, k = self.gait, tick.state, tick.command, tick.k
+        if gait.mode == STAND:
+            side = self._capture_outside_feet(state, tick.yaw_ref)
+            if side is not None:  # pushed: step at once, a short reactive step
+                self._start_walking(side, k, reactive=True, state=state)
+            elif self._walk_requested(command):
+                self._shift_then_walk(tick)
+            elif self.shift_side is not None:  # the request went away during the weight shift
+                self.shift_side = None
+                self.stand_com = None
+        else:
+            swing = gait.phase().swing
+            # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
+            # capture point inside the support of both feet (with the landing foot down); and the
+            # feet side by side, as a standing start has them: standing keeps the feet where they
+            # landed, and a push from a staggered stance was lost (steps in place until then).
+            want_stop = (not self._walk_requested(command)
+                         and np.linalg.norm(state.com_velocity[:2]) < self.cfg.rest_speed
+                         and self._capture_outside_feet(state, tick.yaw_ref) is None
+                         and self._stagger(state, tick.yaw_ref) <= self.cfg.stop_stagger)
+            height = tick.plane.height_above(state.sole[swing])
+            if gait.advance(tick.dt, k, height, want_stop, self._blocked(swing, state, swing_target)):
+                self.counters.touchdowns += 1
+                self._trim_velocity(tick)
+                if gait.mode == WALK:
+                    self.lift_off = state.sole[gait.phase().swing].copy()
+                else:
+                    self.stand_com = None
+        if gait.mode == STAND and self.stand_com is None:
+            self.stand_com = self._standing_com(state, tick.yaw_ref, tick.plane)
+        return gait.phase()
+
+    def _walk_requested(self, command: VelocityCommand) -> bool:
+        threshold = self.cfg.walk_speed_threshold
+        return max(abs(command.forward), abs(command.lateral), abs(command.yaw_rate) * TURN_RADIUS) > threshold
+
+    def _capture_outside_feet(self, state: EstimatedState, yaw_ref: float) -> str | None:
+        """The side to step with if the capture point has left the feet's support (heading
+        frame box over both line feet, widened by the margin), else None."""
+        foot = self.foot
+        height = max(state.com[2] - 0.5 * (state.sole["left"][2] + state.sole["right"][2]), 0.2)
+        xi = capture_point(state.com, state.com_velocity, height)
+        rot = heading_matrix(yaw_ref)
+        soles = {side: rot.T @ state.sole[side][:2] for side in SIDES}
+        local = rot.T @ xi
+        margin = self.cfg.capture_margin
+        x_lo = min(s[0] for s in soles.values()) - foot.heel_length - margin
+        x_hi = max(s[0] for s in soles.values()) + foot.toe_length + margin
+        y_lo, y_hi = soles["right"][1] - margin, soles["left"][1] + margin
+        if x_lo <= local[0] <= x_hi and y_lo <= local[1] <= y_hi:
+            return None
+        return "left" if local[1] >= 0.5 * (soles["left"][1] + soles["right"][1]) else "right"
+
+    def _stagger(self, state: EstimatedState, yaw_ref: float) -> float:
+        """How far one sole stands ahead of the other along the heading (m)."""
+        return abs(float((heading_matrix(yaw_ref).T @ (state.sole["left"][:2] - state.sole["right"][:2]))[0]))
+
+    def _blocked(self, swing: str, state: EstimatedState, swing_target: FootTarget | None) -> bool:
+        """Whether the swing foot is held up: more than touchdown_height above last tick's swing
+        target and descending slower than touchdown_stall_speed (a crest above the estimated plane)."""
+        if swing_target is None:
+            return False
+        above = state.sole[swing][2] - swing_target.position[2]
+        return bool(above > self.cfg.touchdown_height
+                    and state.sole_velocity[swing][2] > -self.cfg.touchdown_stall_speed)
+
+    def _trim_velocity(self, tick: Tick) -> None:
+        """At a touchdown: the mean CoM velocity over the stride just ended (two steps, so that the
+        sideways sway cancels) against the command, integrated into the stride command (the LIPM's
+        stride offsets are only a model of the robot)."""
+        state, command = tick.state, tick.command
+        self._touchdowns = self._touchdowns[-2:] + [(tick.time, state.com[:2].copy())]
+        if not self._walk_requested(command):  # recovering from a push: the stepping, not a trim
+            self.velocity_trim[:] = 0.0
+            return
+        if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
+            (t0, p0), _, (t1, p1) = self._touchdowns
+            mean = heading_matrix(tick.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
+            error = np.array([command.forward, command.lateral]) - mean
+            limit = self.cfg.velocity_trim_max
+            self.velocity_trim = np.clip(self.velocity_trim + self.cfg.velocity_trim_gain * error, -limit, limit)
+
+    def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
+        self._touchdowns = []
+        self.velocity_trim[:] = 0.0
+        self._on_walking_started()
+        self.gait.start_walking(side, k, reactive)
+        self.lift_off = state.sole[side].copy()
+        self.shift_side = None
+
+    def _periodic_offset(self, k: float) -> float:
+        """How far inside the stance foot the capture point sits at lift-off in the periodic
+        alternating gait of the nominal width (3D LIPM, point foot): w / (exp(omega T) + 1), m."""
+        omega = math.sqrt(GRAVITY / self.geometry.com_height)
+        return self.geometry.step_width / (math.exp(omega * self.cfg.stance_duration / k) + 1.0)
+
+    def _shift_then_walk(self, tick: Tick) -> None:
+        """Stand-to-walk: in double support move the CoM over the first stance foot until the
+        capture point reaches the periodic gait's lift-off offset, then lift the other foot."""
+        state, k = tick.state, tick.k
+        if self.shift_side is None:
+            self.shift_side = "right" if tick.command.lateral < 0 else "left"
+        stance = "right" if self.shift_side == "left" else "left"
+        rot = heading_matrix(tick.yaw_ref)
+        inward = -1.0 if stance == "left" else 1.0  # from the stance foot toward the middle, heading y
+        offset = self._periodic_offset(k)
+        target = state.sole[stance][:2] + rot @ np.array([self.geometry.support_centre, inward * offset])
+        self.stand_com = np.array([target[0], target[1], self.geometry.com_height_over(tick.plane, target)])
+        xi = rot.T @ (capture_point(state.com, state.com_velocity, self.geometry.com_height) - state.sole[stance][:2])
+        if inward * xi[1] <= offset + self.cfg.capture_margin:
+            self._start_walking(self.shift_side, k, reactive=False, state=state)
+            self.stand_com = None
+
+    def _standing_com(self, state: EstimatedState, yaw_ref: float, plane: TerrainPlane) -> np.ndarray:
+        """CoM target over the middle of both feet's support, at the nominal height above the terrain."""
+        mid = 0.5 * (state.sole["left"] + state.sole["right"])
+        xy = mid[:2] + heading_matrix(yaw_ref) @ np.array([self.geometry.support_centre, 0.0])
+        return np.array([xy[0], xy[1], self.geometry.com_height_over(plane, xy)])
