@@ -1,14 +1,17 @@
 """The controller: a pure function of packets, `step(sensor, command) -> JointCommand`.
 
-Each hardware tick it estimates the state from the sensor packet (`estimator`), advances the gait
-(`gait`, with the adaptive frequency of `agf`), plans the swing foot's step (`stepping`: capture
-point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
-references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O and no clock
-in the logic: time is the packets' hardware time (the wall clock only times the QPs for
-`counters`). With `lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the
-robot, and its plan is adopted when it arrives: for realtime runs; without it (the default) the
-LMPC solves inside the tick and a run is a deterministic function of its packets. Units SI; world
-frame x forward, y left, z up.
+Each hardware tick it accepts or rejects the sensor packet, estimates the state (`estimator`) and
+the terrain (`terrain`), takes the gait frequency factor K (`agf`), and then delegates: the gait
+supervisor (`supervisor`) advances the stand/walk transitions over the gait schedule (`gait`);
+walking, the stepping strategy (`strategy`: capture point, bounded or not; `lmpc_stepping`: the
+LMPC), chosen once by name at construction, gives the step target and, the LMPC, a plan sample;
+the reference builder (`references`) turns these into the task-space QP's references with the
+swing trajectory (`swing`), and the QP (`tsc`) gives the torques. No I/O and no clock in the logic:
+time is the packets' hardware time (the wall clock only times the QPs for `counters`). With
+`lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the robot, and its plan is
+adopted when it arrives: for realtime runs; without it (the default) the LMPC solves inside the
+tick and a run is a deterministic function of its packets. Units SI; world frame x forward, y
+left, z up.
 
 Terrain. The controller is not given the terrain: `terrain.TerrainEstimator` takes the tangent
 plane under each new stance foot once it has settled (Ding et al. 2022, sec. IV-C), and that plane
@@ -39,16 +42,16 @@ from stepmpc.model import GRAVITY, RobotModel, yaw_of
 from .agf import AdaptiveGaitFrequency
 from .counters import ControllerCounters
 from .estimator import EstimatedState, StateEstimator
-from .gait import STAND, GaitPhase, GaitScheduler
+from .gait import STAND, GaitScheduler
 from .geometry import StanceGeometry
 from .lmpc_stepping import LmpcStepping
+from .references import ReferenceBuilder
 from .stepping import STRATEGIES
 from .strategy import CapturePointStepping, SteppingStrategy, StrategySetup
 from .supervisor import GaitSupervisor
 from .terrain import TerrainEstimator
 from .tick import Tick
-from .swing import swing_target, yaw_rotation
-from .tsc import FootTarget, TaskSpaceController, TscReference, static_wrenches
+from .tsc import TaskSpaceController
 
 # The stepping strategies by name (the names are `stepping.STRATEGIES`, for the command lines).
 STEPPING = {"lmpc": LmpcStepping.build, "cp-unbounded": CapturePointStepping.unbounded,
@@ -78,10 +81,7 @@ class Controller:
             StrategySetup(config, self.model, geometry, self.gait, self.counters, lmpc_thread, lmpc_library))
         self.supervisor = GaitSupervisor(config.gait, config.robot.foot, geometry, self.gait, self.counters,
                                          self.stepping.new_walking_sequence)
-        self.gait_cfg = config.gait
-        self.geometry = geometry
-        self.nominal_joints = self.model.nominal_configuration[7:].copy()
-        self.swing_target: FootTarget | None = None
+        self.references = ReferenceBuilder(self.model, geometry, config.gait)
         self.k = 1.0
         self._data = self.model.model.createData()
         self._last_seq: int | None = None
@@ -132,8 +132,13 @@ class Controller:
         self.yaw_ref += command.yaw_rate * dt
         k = self.k = self._gait_frequency(dt, sensor, state)
         tick = Tick(sensor.hw_time, dt, k, state, command, self.yaw_ref, self.terrain.plane)
-        phase = self.supervisor.update(tick, self.swing_target)
-        ref = self._reference(phase, state, command, tick)
+        phase = self.supervisor.update(tick, self.references.swing_target)
+        if phase.mode == STAND:
+            ref = self.references.standing(tick, phase, self.supervisor.stand_com)
+        else:
+            plan = self.stepping.plan(tick, phase, self.supervisor.stride_velocity(command))
+            self.step_target = plan.target
+            ref = self.references.walking(tick, phase, plan, self.supervisor.lift_off)
         start = time.perf_counter_ns()
         result = self.tsc.solve(state.q, state.v, ref)
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
@@ -158,36 +163,3 @@ class Controller:
         acc = state.rotation @ np.asarray(sensor.imu_linear_acceleration) - np.array([0.0, 0.0, GRAVITY])
         momentum = pin.computeCentroidalMomentum(self.model.model, self._data, state.q, state.v).angular
         return self.agf.update(dt, acc, momentum)
-
-    def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand, tick: Tick) -> TscReference:
-        mass = self.model.total_mass
-        torso = yaw_rotation(self.yaw_ref)
-        omega_ref = np.array([0.0, 0.0, command.yaw_rate])
-        if phase.mode == STAND:
-            return TscReference(contact=phase.contact, com_position=self.stand_com, com_velocity=np.zeros(3),
-                                com_acceleration=np.zeros(3), torso_rotation=torso, torso_angular_velocity=omega_ref,
-                                joint_positions=self.nominal_joints,
-                                wrench=static_wrenches(self.stand_com, state.sole, mass))
-        stance = state.sole[phase.stance]
-        # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
-        # point foot allows; stepping, not the stance leg, regulates the horizontal motion.
-        height = self.geometry.com_height
-        acc = np.zeros(3)
-        acc[:2] = GRAVITY / height * (state.com[:2] - stance[:2])
-        com_pos = np.array([state.com[0], state.com[1], self.geometry.com_height_over(tick.plane, state.com)])
-        com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
-        wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
-        plan = self.stepping.plan(tick, phase, self.supervisor.stride_velocity(command))
-        self.step_target = plan.target
-        sample = plan.sample
-        if sample is not None:
-            # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
-            # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
-            com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-        landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-        target = self.swing_target = swing_target(self.supervisor.lift_off, self.step_target, landing_yaw,
-                                                  self.terrain.plane, phase.elapsed, phase.duration,
-                                                  self.gait_cfg.swing_height, self.gait_cfg.descent_speed)
-        return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
-                            torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
-                            wrench={phase.stance: wrench}, swing={phase.swing: target})

@@ -20,7 +20,7 @@ import numpy as np
 from stepmpc.config.gait import StrideLimit
 from stepmpc.model import GRAVITY
 
-STRATEGIES = ("lmpc", "cp-unbounded", "cp-bounded")
+STRATEGIES = ("lmpc", "cp-unbounded", "cp-bounded")  # the names of controller.STEPPING, for the command lines
 
 
 def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
