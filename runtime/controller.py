@@ -1,14 +1,17 @@
 """The controller: a pure function of packets, `step(sensor, command) -> JointCommand`.
 
-Each hardware tick it estimates the state from the sensor packet (`estimator`), advances the gait
-(`gait`, with the adaptive frequency of `agf`), plans the swing foot's step (`stepping`: capture
-point, bounded or not; or the LMPC), turns the plan into a swing trajectory (`swing`) and
-references for the task-space QP (`tsc`), and answers with the QP's torques. No I/O and no clock
-in the logic: time is the packets' hardware time (the wall clock only times the QPs for
-`counters`). With `lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the
-robot, and its plan is adopted when it arrives: for realtime runs; without it (the default) the
-LMPC solves inside the tick and a run is a deterministic function of its packets. Units SI; world
-frame x forward, y left, z up.
+Each hardware tick it accepts or rejects the sensor packet, estimates the state (`estimator`) and
+the terrain (`terrain`), takes the gait frequency factor K (`agf`), and then delegates: the gait
+supervisor (`supervisor`) advances the stand/walk transitions over the gait schedule (`gait`);
+walking, the stepping strategy (`strategy`: capture point, bounded or not; `lmpc_stepping`: the
+LMPC), chosen once by name at construction, gives the step target and, the LMPC, a plan sample;
+the reference builder (`references`) turns these into the task-space QP's references with the
+swing trajectory (`swing`), and the QP (`tsc`) gives the torques. No I/O and no clock in the logic:
+time is the packets' hardware time (the wall clock only times the QPs for `counters`). With
+`lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the robot, and its plan is
+adopted when it arrives: for realtime runs; without it (the default) the LMPC solves inside the
+tick and a run is a deterministic function of its packets. Units SI; world frame x forward, y
+left, z up.
 
 Terrain. The controller is not given the terrain: `terrain.TerrainEstimator` takes the tangent
 plane under each new stance foot once it has settled (Ding et al. 2022, sec. IV-C), and that plane
@@ -26,9 +29,7 @@ previous torques are sent again. An LMPC solve that is not usable is counted
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -36,31 +37,25 @@ import pinocchio as pin
 
 from stepmpc.config import Config
 from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
-from stepmpc.model import GRAVITY, SIDES, RobotModel, yaw_of
+from stepmpc.model import GRAVITY, RobotModel, yaw_of
 
 from .agf import AdaptiveGaitFrequency
+from .counters import ControllerCounters
 from .estimator import EstimatedState, StateEstimator
-from .gait import STAND, WALK, GaitPhase, GaitScheduler
-from .lmpc_worker import PlanWorker
-from .planner import LmpcPlanner, PlanSample, nominal_steps
-from .stepping import STRATEGIES, capture_point, capture_point_step, clamp_stride, heading_matrix
-from .swing import swing_target, yaw_rotation
+from .gait import STAND, GaitScheduler
+from .geometry import StanceGeometry
+from .lmpc_stepping import LmpcStepping
+from .references import ReferenceBuilder
+from .stepping import STRATEGIES
+from .strategy import CapturePointStepping, SteppingStrategy, StrategySetup
+from .supervisor import GaitSupervisor
 from .terrain import TerrainEstimator
-from .tsc import FootTarget, TaskSpaceController, TscReference, static_wrenches
+from .tick import Tick
+from .tsc import TaskSpaceController
 
-TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
-
-
-@dataclass
-class ControllerCounters:
-    """What the session summary reports: fault counts and compute samples (microseconds)."""
-
-    qp_failures: int = 0  # TSC QPs that failed: previous torques sent again
-    lmpc_failures: int = 0  # LMPC solves not usable: previous plan kept
-    rejected_packets: int = 0
-    touchdowns: int = 0
-    tsc_us: list[float] = field(default_factory=list)
-    lmpc_solve_us: list[float] = field(default_factory=list)
+# The stepping strategies by name (the names are `stepping.STRATEGIES`, for the command lines).
+STEPPING = {"lmpc": LmpcStepping.build, "cp-unbounded": CapturePointStepping.unbounded,
+            "cp-bounded": CapturePointStepping.bounded}
 
 
 class Controller:
@@ -70,11 +65,10 @@ class Controller:
 
     def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False,
                  lmpc_library: Path | None = None):
-        if strategy not in STRATEGIES:
+        if strategy not in STEPPING:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         self.strategy = strategy
         self.model = RobotModel(config.robot)
-        self.gait_cfg = config.gait
         self.tsc_cfg = config.tsc
         self.estimator = StateEstimator(self.model, config.estimator)
         self.terrain = TerrainEstimator(config.estimator.terrain_settle_time, config.estimator.terrain_max_slope)
@@ -82,39 +76,30 @@ class Controller:
         self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
         self.tsc = TaskSpaceController(self.model, config.tsc)
         self.counters = ControllerCounters()
-        nominal = self.model.nominal_configuration
-        self.nominal_joints = nominal[7:].copy()
-        self.com_height = float(self.model.com(nominal)[2])  # above the ground, nominal stance
-        soles = {side: self.model.foot_placement(nominal, side).translation for side in SIDES}
-        self.step_width = float(soles["left"][1] - soles["right"][1])
-        foot = config.robot.foot
-        self.support_centre = 0.5 * (foot.toe_length - foot.heel_length)  # ahead of the sole point, m
-        self.planner = (LmpcPlanner(config.lmpc, self.model.total_mass, foot.heel_length, foot.toe_length, lmpc_library)
-                        if strategy == "lmpc" else None)
-        self._worker = PlanWorker(self.planner.solver) if lmpc_thread and self.planner is not None else None
-        self._walk_sequence = 0  # counts walking sequences: a plan solved for an ended one is dropped
-        self._planned_stance: str | None = None  # the stance foot of the current plan
-        self._last_plan_time = -np.inf
+        geometry = StanceGeometry.of(self.model, config.robot.foot)
+        self.stepping: SteppingStrategy = STEPPING[strategy](
+            StrategySetup(config, self.model, geometry, self.gait, self.counters, lmpc_thread, lmpc_library))
+        self.supervisor = GaitSupervisor(config.gait, config.robot.foot, geometry, self.gait, self.counters,
+                                         self.stepping.new_walking_sequence)
+        self.references = ReferenceBuilder(self.model, geometry, config.gait)
         self.k = 1.0
         self._data = self.model.model.createData()
         self._last_seq: int | None = None
         self._last_time = 0.0
         self._last_command: JointCommand | None = None
         self._last_tau = np.zeros(self.model.n_joints)
-        self.yaw_ref: float | None = None
-        self.stand_com: np.ndarray | None = None
-        self.velocity_trim = np.zeros(2)  # heading frame, m/s: integral of the stepping's velocity error
-        self._touchdowns: list[tuple[float, np.ndarray]] = []  # time and CoM at the last touchdowns
-        self.shift_side: str | None = None  # the foot to lift once the stand-to-walk weight shift is done
-        self.lift_off: np.ndarray | None = None
-        self.step_target: np.ndarray | None = None
-        self.swing_target: FootTarget | None = None  # the swing foot's target of the last walking tick
+        self.yaw_ref: float | None = None  # heading reference, rad from world x: the commanded yaw rate integrated
+        self.step_target: np.ndarray | None = None  # the swing sole's landing point of the last walking tick, m
         self.state: EstimatedState | None = None
 
+    @property
+    def stand_com(self) -> np.ndarray | None:
+        """The standing CoM reference (m, world), None while walking."""
+        return self.supervisor.stand_com
+
     def close(self) -> None:
-        """Stop the LMPC worker thread, if any."""
-        if self._worker is not None:
-            self._worker.close()
+        """Stop the stepping strategy's threads, if any."""
+        self.stepping.close()
 
     # ----------------------------------------------------------------- packets
     def _acceptable(self, sensor: SensorPacket) -> bool:
@@ -146,8 +131,14 @@ class Controller:
             self.yaw_ref = float(yaw_of(state.rotation))
         self.yaw_ref += command.yaw_rate * dt
         k = self.k = self._gait_frequency(dt, sensor, state)
-        phase = self._transitions(dt, k, state, command)
-        ref = self._reference(phase, state, command)
+        tick = Tick(sensor.hw_time, dt, k, state, command, self.yaw_ref, self.terrain.plane)
+        phase = self.supervisor.update(tick, self.references.swing_target)
+        if phase.mode == STAND:
+            ref = self.references.standing(tick, phase, self.supervisor.stand_com)
+        else:
+            plan = self.stepping.plan(tick, phase, self.supervisor.stride_velocity(command))
+            self.step_target = plan.target
+            ref = self.references.walking(tick, phase, plan, self.supervisor.lift_off)
         start = time.perf_counter_ns()
         result = self.tsc.solve(state.q, state.v, ref)
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
@@ -167,247 +158,8 @@ class Controller:
         return JointCommand(seq=seq, tau_ff=np.zeros(n), q_des=np.zeros(n), qd_des=np.zeros(n), kp=np.zeros(n),
                             kd=np.zeros(n))
 
-    # ----------------------------------------------------------------- gait
     def _gait_frequency(self, dt: float, sensor: SensorPacket, state: EstimatedState) -> float:
         """K of eq. (15) from the IMU's acceleration and the centroidal angular momentum."""
         acc = state.rotation @ np.asarray(sensor.imu_linear_acceleration) - np.array([0.0, 0.0, GRAVITY])
         momentum = pin.computeCentroidalMomentum(self.model.model, self._data, state.q, state.v).angular
         return self.agf.update(dt, acc, momentum)
-
-    def _walk_requested(self, command: VelocityCommand) -> bool:
-        threshold = self.gait_cfg.walk_speed_threshold
-        return max(abs(command.forward), abs(command.lateral), abs(command.yaw_rate) * TURN_RADIUS) > threshold
-
-    def _capture_outside_feet(self, state: EstimatedState) -> str | None:
-        """The side to step with if the capture point has left the feet's support (heading
-        frame box over both line feet, widened by the margin), else None."""
-        foot = self.model.robot.foot
-        height = max(state.com[2] - 0.5 * (state.sole["left"][2] + state.sole["right"][2]), 0.2)
-        xi = capture_point(state.com, state.com_velocity, height)
-        rot = heading_matrix(self.yaw_ref)
-        soles = {side: rot.T @ state.sole[side][:2] for side in SIDES}
-        local = rot.T @ xi
-        margin = self.gait_cfg.capture_margin
-        x_lo = min(s[0] for s in soles.values()) - foot.heel_length - margin
-        x_hi = max(s[0] for s in soles.values()) + foot.toe_length + margin
-        y_lo, y_hi = soles["right"][1] - margin, soles["left"][1] + margin
-        if x_lo <= local[0] <= x_hi and y_lo <= local[1] <= y_hi:
-            return None
-        return "left" if local[1] >= 0.5 * (soles["left"][1] + soles["right"][1]) else "right"
-
-    def _transitions(self, dt: float, k: float, state: EstimatedState, command: VelocityCommand) -> GaitPhase:
-        gait = self.gait
-        if gait.mode == STAND:
-            side = self._capture_outside_feet(state)
-            if side is not None:  # pushed: step at once, a short reactive step
-                self._start_walking(side, k, reactive=True, state=state)
-            elif self._walk_requested(command):
-                self._shift_then_walk(command, k, state)
-            elif self.shift_side is not None:  # the request went away during the weight shift
-                self.shift_side = None
-                self.stand_com = None
-        else:
-            swing = gait.phase().swing
-            # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
-            # capture point inside the support of both feet (with the landing foot down); and the
-            # feet side by side, as a standing start has them: standing keeps the feet where they
-            # landed, and a push from a staggered stance was lost (steps in place until then).
-            want_stop = (not self._walk_requested(command)
-                         and np.linalg.norm(state.com_velocity[:2]) < self.gait_cfg.rest_speed
-                         and self._capture_outside_feet(state) is None
-                         and self._stagger(state) <= self.gait_cfg.stop_stagger)
-            height = self._height_above_terrain(state.sole[swing])
-            if gait.advance(dt, k, height, want_stop, self._blocked(swing, state)):
-                self.counters.touchdowns += 1
-                self._trim_velocity(state, command)
-                if gait.mode == WALK:
-                    self.lift_off = state.sole[gait.phase().swing].copy()
-                else:
-                    self.stand_com = None
-        if gait.mode == STAND and self.stand_com is None:
-            self.stand_com = self._standing_com(state)
-        return gait.phase()
-
-    def _stagger(self, state: EstimatedState) -> float:
-        """How far one sole stands ahead of the other along the heading (m)."""
-        return abs(float((heading_matrix(self.yaw_ref).T @ (state.sole["left"][:2] - state.sole["right"][:2]))[0]))
-
-    def _blocked(self, swing: str, state: EstimatedState) -> bool:
-        """Whether the swing foot is held up: more than touchdown_height above last tick's swing
-        target and descending slower than touchdown_stall_speed (a crest above the estimated plane)."""
-        if self.swing_target is None:
-            return False
-        above = state.sole[swing][2] - self.swing_target.position[2]
-        return bool(above > self.gait_cfg.touchdown_height
-                    and state.sole_velocity[swing][2] > -self.gait_cfg.touchdown_stall_speed)
-
-    def _height_above_terrain(self, point: np.ndarray) -> float:
-        """Height (m) of a world point above the estimated terrain plane, along the vertical."""
-        return float(point[2] - self.terrain.plane.height(point[0], point[1]))
-
-    def _on_terrain(self, xy: np.ndarray) -> np.ndarray:
-        """The point of the estimated terrain plane above world (x, y), m."""
-        return np.array([xy[0], xy[1], self.terrain.plane.height(xy[0], xy[1])])
-
-    def _com_height_reference(self, xy: np.ndarray) -> float:
-        """CoM height reference (m, world) over (x, y): the nominal height above the plane."""
-        return self.terrain.plane.height(xy[0], xy[1]) + self.com_height
-
-    def _trim_velocity(self, state: EstimatedState, command: VelocityCommand) -> None:
-        """At a touchdown: the mean CoM velocity over the stride just ended (two steps, so that the
-        sideways sway cancels) against the command, integrated into the stride command (the LIPM's
-        stride offsets are only a model of the robot)."""
-        self._touchdowns = self._touchdowns[-2:] + [(self._last_time, state.com[:2].copy())]
-        if not self._walk_requested(command):  # recovering from a push: the stepping, not a trim
-            self.velocity_trim[:] = 0.0
-            return
-        if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
-            (t0, p0), _, (t1, p1) = self._touchdowns
-            mean = heading_matrix(self.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
-            error = np.array([command.forward, command.lateral]) - mean
-            limit = self.gait_cfg.velocity_trim_max
-            self.velocity_trim = np.clip(self.velocity_trim + self.gait_cfg.velocity_trim_gain * error, -limit, limit)
-
-    def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
-        self._touchdowns = []
-        self.velocity_trim[:] = 0.0
-        if self.planner is not None:  # a new walking sequence: linearise about the weight, not the last plan's end
-            self.planner.reset()
-            self._planned_stance = None
-            self._walk_sequence += 1
-        self.gait.start_walking(side, k, reactive)
-        self.lift_off = state.sole[side].copy()
-        self.shift_side = None
-
-    def _periodic_offset(self, k: float) -> float:
-        """How far inside the stance foot the capture point sits at lift-off in the periodic
-        alternating gait of the nominal width (3D LIPM, point foot): w / (exp(omega T) + 1), m."""
-        omega = math.sqrt(GRAVITY / self.com_height)
-        return self.step_width / (math.exp(omega * self.gait_cfg.stance_duration / k) + 1.0)
-
-    def _shift_then_walk(self, command: VelocityCommand, k: float, state: EstimatedState) -> None:
-        """Stand-to-walk: in double support move the CoM over the first stance foot until the
-        capture point reaches the periodic gait's lift-off offset, then lift the other foot."""
-        if self.shift_side is None:
-            self.shift_side = "right" if command.lateral < 0 else "left"
-        stance = "right" if self.shift_side == "left" else "left"
-        rot = heading_matrix(self.yaw_ref)
-        inward = -1.0 if stance == "left" else 1.0  # from the stance foot toward the middle, heading y
-        offset = self._periodic_offset(k)
-        target = state.sole[stance][:2] + rot @ np.array([self.support_centre, inward * offset])
-        self.stand_com = np.array([target[0], target[1], self._com_height_reference(target)])
-        xi = rot.T @ (capture_point(state.com, state.com_velocity, self.com_height) - state.sole[stance][:2])
-        if inward * xi[1] <= offset + self.gait_cfg.capture_margin:
-            self._start_walking(self.shift_side, k, reactive=False, state=state)
-            self.stand_com = None
-
-    def _standing_com(self, state: EstimatedState) -> np.ndarray:
-        """CoM target over the middle of both feet's support, at the nominal height above the terrain."""
-        mid = 0.5 * (state.sole["left"] + state.sole["right"])
-        xy = mid[:2] + heading_matrix(self.yaw_ref) @ np.array([self.support_centre, 0.0])
-        return np.array([xy[0], xy[1], self._com_height_reference(xy)])
-
-    # ----------------------------------------------------------------- references
-    def _plan_step(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> np.ndarray:
-        stance = state.sole[phase.stance]
-        limit = self.gait_cfg.stride_limit if self.strategy == "cp-bounded" else None
-        xy = capture_point_step(state.com, state.com_velocity, stance, phase.swing, phase.remaining,
-                                phase.duration, np.array([command.forward, command.lateral]) + self.velocity_trim, self.yaw_ref,
-                                self.step_width, limit)
-        return self._on_terrain(xy)
-
-    def _reference(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> TscReference:
-        mass = self.model.total_mass
-        torso = yaw_rotation(self.yaw_ref)
-        omega_ref = np.array([0.0, 0.0, command.yaw_rate])
-        if phase.mode == STAND:
-            return TscReference(contact=phase.contact, com_position=self.stand_com, com_velocity=np.zeros(3),
-                                com_acceleration=np.zeros(3), torso_rotation=torso, torso_angular_velocity=omega_ref,
-                                joint_positions=self.nominal_joints,
-                                wrench=static_wrenches(self.stand_com, state.sole, mass))
-        stance = state.sole[phase.stance]
-        # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
-        # point foot allows; stepping, not the stance leg, regulates the horizontal motion.
-        height = self.com_height
-        acc = np.zeros(3)
-        acc[:2] = GRAVITY / height * (state.com[:2] - stance[:2])
-        com_pos = np.array([state.com[0], state.com[1], self._com_height_reference(state.com)])
-        com_vel = np.array([state.com_velocity[0], state.com_velocity[1], 0.0])
-        wrench = np.concatenate([mass * (acc + np.array([0.0, 0.0, GRAVITY])), np.zeros(3)])
-        self.step_target = self._plan_step(phase, state, command)
-        sample = self._lmpc(phase, state, command) if self.planner is not None else None
-        if sample is not None:
-            # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
-            # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
-            com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-            # The SRB model knows no legs: a step across the stance foot is clamped back (the
-            # stride limit's lateral_min), as are steps beyond the stride limit.
-            stance_xy, rot = stance[:2], heading_matrix(self.yaw_ref)
-            step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing,
-                                self.gait_cfg.stride_limit)
-            self.step_target = self._on_terrain(stance_xy + rot @ step)
-        landing_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-        target = self.swing_target = swing_target(self.lift_off, self.step_target, landing_yaw, self.terrain.plane,
-                                                  phase.elapsed, phase.duration, self.gait_cfg.swing_height,
-                                                  self.gait_cfg.descent_speed)
-        return TscReference(contact=phase.contact, com_position=com_pos, com_velocity=com_vel, com_acceleration=acc,
-                            torso_rotation=torso, torso_angular_velocity=omega_ref, joint_positions=self.nominal_joints,
-                            wrench={phase.stance: wrench}, swing={phase.swing: target})
-
-    def _linearisation_wrench(self, now: float) -> np.ndarray:
-        """u_t of eqs. (5)-(7) (N, N m; world, about the stance sole): the last plan's wrench now,
-        or the weight on the sole before the first plan. Not the TSC's last wrench: at a touchdown
-        that is the swing foot's zero, and linearising the SRB's (c - p_c) x F about F = 0 drops
-        the pendulum's coupling of CoM and torso rotation from the whole plan."""
-        sample = self.planner.sample(now)
-        if sample is not None:
-            return sample.wrench
-        return np.array([0.0, 0.0, self.model.total_mass * GRAVITY, 0.0, 0.0, 0.0])
-
-    def _lmpc(self, phase: GaitPhase, state: EstimatedState, command: VelocityCommand) -> PlanSample | None:
-        """Re-plan every lmpc_period and at every touchdown; the plan's sample now (None: no plan
-        for this stance yet, the capture-point step stands in). With the worker thread, a plan
-        is adopted when its solve finishes, as the plan from its state's time."""
-        now = self._last_time
-        if self._worker is not None:
-            finished = self._worker.poll()
-            if finished is not None:
-                if finished.error is not None:
-                    raise finished.error  # bad parameters: a bug, as in the synchronous solve
-                state_time, stance, sequence = finished.tag
-                self.counters.lmpc_solve_us.append(finished.solve_us)
-                if sequence == self._walk_sequence:  # else: solved for a walk that has ended, not a plan
-                    self._took_plan(self.planner.adopt(finished.solution, finished.params, state_time), stance)
-        due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
-        if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
-            planner = self.planner
-            ts = planner.cfg.nominal_ts / self.k
-            velocity_heading = np.array([command.forward, command.lateral]) + self.velocity_trim  # as _plan_step
-            first_yaw = self.yaw_ref + command.yaw_rate * phase.remaining
-            sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
-            params = planner.parameters(
-                state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
-                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
-                self.com_height, self.terrain.plane, self.yaw_ref, command.yaw_rate,
-                nominal_steps(self.step_target, phase.swing, first_yaw, velocity_heading, phase.duration,
-                              self.step_width, self.terrain.plane),
-                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
-            self._last_plan_time = now
-            if self._worker is not None:
-                self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())
-            else:
-                start = time.perf_counter_ns()
-                solution = planner.solve(params, now)
-                self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
-                self._took_plan(solution, phase.stance)
-        if self._planned_stance != phase.stance:
-            return None
-        return self.planner.sample(now)
-
-    def _took_plan(self, solution, stance: str) -> None:
-        """After the planner adopted (or refused) a finished solve: a usable one is the plan for
-        `stance`; one that is not is counted."""
-        if solution.status.usable:
-            self._planned_stance = stance
-        else:
-            self.counters.lmpc_failures += 1
