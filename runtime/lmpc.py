@@ -81,9 +81,9 @@ class LmpcSolver:
     def solve(self, params: LmpcParameters, cold_start: bool = False) -> LmpcSolution:
         """Fill and solve the QP for `params` (after forgetting the warm start if `cold_start`);
         ValueError naming the parameter if it is bad."""
-        params.pack(self.horizon, out=self._p)
-        if cold_start:
+        if cold_start:  # before packing: the C init clears the whole workspace, parameters included
             self.reset()
+        params.pack(self.horizon, out=self._p)
         return self._run()
 
     def solve_vector(self, p: np.ndarray) -> LmpcSolution:

@@ -20,3 +20,16 @@ def test_failed_solve_returns_the_previous_plan_unchanged(solver, problems):
     for name in ("x", "u", "step1", "step2", "delta_c_1", "delta_c_2"):
         np.testing.assert_array_equal(getattr(failed, name), getattr(good, name), err_msg=name)
     assert solver.solve(problems[1]).status.usable  # and the next feasible problem solves
+
+
+def test_a_cold_start_solves_the_given_problem(solver, problems):
+    """`solve(params, cold_start=True)` forgets the warm start, not the parameters: it gives the
+    plan of a solve right after init (it cleared the freshly packed parameters and failed)."""
+    solver.solve(problems[5])  # a warm start to forget
+    cold = solver.solve(problems[9], cold_start=True)
+    solver.reset()
+    fresh = solver.solve(problems[9])
+    assert cold.status.usable, cold.status
+    assert cold.iterations == fresh.iterations
+    for name in ("x", "u", "step1", "step2"):
+        np.testing.assert_array_equal(getattr(cold, name), getattr(fresh, name), err_msg=name)
