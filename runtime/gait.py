@@ -65,13 +65,13 @@ class GaitScheduler:
         return GaitPhase(WALK, self.stance, swing, self.elapsed, self.duration,
                          {self.stance: True, swing: False})
 
-    def start_walking(self, first_swing: str, k: float, reactive: bool = False) -> None:
+    def start_walking(self, first_swing: str, k: float, duration: float | None = None) -> None:
         """Lift `first_swing` now; the other foot stands. The step lasts stance_duration / k, or
-        reactive_step_duration / k for a step forced by a push."""
+        `duration` s (a step forced by a push: see `GaitSupervisor`)."""
         self.mode = WALK
         self.stance = other(first_swing)
         self.elapsed = 0.0
-        self.duration = (self.cfg.reactive_step_duration if reactive else self.cfg.stance_duration) / k
+        self.duration = self.cfg.stance_duration / k if duration is None else duration
         self.steps = 0
 
     def advance(self, dt: float, k: float, swing_height: float, want_stop: bool, blocked: bool = False) -> bool:

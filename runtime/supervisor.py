@@ -31,6 +31,7 @@ from .tick import Tick
 from .tsc import FootTarget
 
 TURN_RADIUS = 0.3  # m: a yaw-rate command counts as walking when yaw_rate * this exceeds the threshold
+REACTIVE_TIMING_STEP = 0.005  # s: the reactive step's durations tried, longest first
 
 
 class GaitSupervisor:
@@ -63,7 +64,7 @@ class GaitSupervisor:
         if gait.mode == STAND:
             side = self._capture_outside_feet(state, tick.yaw_ref)
             if side is not None:  # pushed: step at once, a short reactive step
-                self._start_walking(side, k, reactive=True, state=state)
+                self._start_walking(side, k, state, self._reactive_step_duration(side, k, state, tick.yaw_ref))
             elif self._walk_requested(command):
                 self._shift_then_walk(tick)
             elif self.shift_side is not None:  # the request went away during the weight shift
@@ -141,11 +142,33 @@ class GaitSupervisor:
             limit = self.cfg.velocity_trim_max
             self.velocity_trim = np.clip(self.velocity_trim + self.cfg.velocity_trim_gain * error, -limit, limit)
 
-    def _start_walking(self, side: str, k: float, reactive: bool, state: EstimatedState) -> None:
+    def _reactive_step_duration(self, swing: str, k: float, state: EstimatedState, yaw_ref: float) -> float:
+        """How long the step forced by a push lasts (s): the longest, between
+        reactive_step_min_duration / K and reactive_step_duration / K, whose capture-point step stays
+        within the stride limit's reach (forward, lateral_max; equal bounds give a fixed duration).
+        Standing on the other foot c, the capture point runs away from it as
+        xi(T) - c = (xi - c) exp(omega T) (3D LIPM), and the step lands the periodic gait's offset
+        w / (exp(omega T) + 1) beyond it sideways (`stepping.capture_point_step`); a longer step
+        needs a longer reach."""
+        cfg, limit, geometry = self.cfg, self.cfg.stride_limit, self.geometry
+        longest, shortest = cfg.reactive_step_duration / k, cfg.reactive_step_min_duration / k
+        stance = state.sole["right" if swing == "left" else "left"]
+        omega = math.sqrt(GRAVITY / geometry.com_height)
+        xi = capture_point(state.com, state.com_velocity, geometry.com_height)
+        away = np.abs(heading_matrix(yaw_ref).T @ (xi - stance[:2]))  # forward, lateral, m
+        for duration in np.arange(longest, shortest, -REACTIVE_TIMING_STEP):
+            growth = math.exp(omega * duration)
+            if (away[0] * growth <= limit.forward
+                    and away[1] * growth + geometry.step_width / (growth + 1.0) <= limit.lateral_max):
+                return float(duration)
+        return shortest
+
+    def _start_walking(self, side: str, k: float, state: EstimatedState, duration: float | None = None) -> None:
+        """Lift `side` now: a step of `duration` s (a reactive step), or of the gait's."""
         self._touchdowns = []
         self.velocity_trim[:] = 0.0
         self._on_walking_started()
-        self.gait.start_walking(side, k, reactive)
+        self.gait.start_walking(side, k, duration)
         self.lift_off = state.sole[side].copy()
         self.shift_side = None
 
@@ -169,7 +192,7 @@ class GaitSupervisor:
         self.stand_com = np.array([target[0], target[1], self.geometry.com_height_over(tick.plane, target)])
         xi = rot.T @ (capture_point(state.com, state.com_velocity, self.geometry.com_height) - state.sole[stance][:2])
         if inward * xi[1] <= offset + self.cfg.capture_margin:
-            self._start_walking(self.shift_side, k, reactive=False, state=state)
+            self._start_walking(self.shift_side, k, state)
             self.stand_com = None
 
     def _standing_com(self, state: EstimatedState, yaw_ref: float, plane: TerrainPlane) -> np.ndarray:

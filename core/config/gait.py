@@ -41,7 +41,9 @@ class AdaptiveFrequency:
 class GaitConfig:
     stance_duration: float = field(metadata=check(gt=0.1, le=1.5, unit="s", doc="one step at K = 1"))
     reactive_step_duration: float = field(metadata=check(gt=0.05, le=1.5, unit="s",
-                                                      doc="a step forced by a push from standing"))
+                                                      doc="a step forced by a push from standing, at most"))
+    reactive_step_min_duration: float = field(metadata=check(gt=0.05, le=1.5, unit="s",
+                                                          doc="a step forced by a push, at least"))
     swing_height: float = field(metadata=check(gt=0.0, le=0.3, unit="m", doc="swing clearance above the line"))
     touchdown_height: float = field(metadata=check(gt=0.0, le=0.05, unit="m",
                                                    doc="a late-swing sole this low counts as landed"))
@@ -64,6 +66,9 @@ class GaitConfig:
     adaptive_frequency: AdaptiveFrequency
 
     def validate(self) -> None:
+        if self.reactive_step_min_duration > self.reactive_step_duration:
+            raise ValueError(f"reactive_step_min_duration {self.reactive_step_min_duration} s must not exceed "
+                             f"reactive_step_duration {self.reactive_step_duration} s")
         if self.reactive_step_duration > self.stance_duration:
             raise ValueError(f"reactive_step_duration {self.reactive_step_duration} s must not exceed stance_duration "
                              f"{self.stance_duration} s")

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 1cf5adacf0d381f578e0a58869583766df92cbe2f3b0f1412361d02cca5f8a80. */
+ * Input hash 8a5e62633e92b22cc245363a1f65aa070ff48fe6e7570a9b563787705d287901. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
