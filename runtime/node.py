@@ -9,7 +9,8 @@ imports the emulator or PyBullet: against the real robot it runs unchanged.
 Health and the watchdog. The node arms the drives once its first packet is in, and answers every
 packet with one command. It stops answering, and disarms, when the controller is unhealthy
 (`max_consecutive_failures` TSC failures in a row, or a non-finite command): the hardware's
-watchdog then puts the joints in damping. If the watchdog trips while the controller is healthy
+watchdog then puts the joints in damping. The log's meta says why (`disarm_reason`) and when
+(`disarm_time`, the hardware time of the packet that was not answered). If the watchdog trips while the controller is healthy
 (a stall of this process, say), the node re-arms and counts it.
 
 The node ends when no sensor packet has come for `idle_timeout` s (the hardware stopped), or on
@@ -40,6 +41,8 @@ class RuntimeStats:
     rearms: int = 0
     skipped_packets: int = 0  # packets passed over because a newer one had arrived (fell behind)
     disarmed_unhealthy: bool = False
+    disarm_reason: str | None = None  # why the node disarmed: "N TSC failures in a row", "non-finite command"
+    disarm_time: float | None = None  # hw_time of the packet it disarmed at, s
     tick_us: list[float] = field(default_factory=list)  # whole controller step
 
 
@@ -68,11 +71,14 @@ class RuntimeNode:
             return self.fixed_velocity
         return self.hardware.velocity_command() or VelocityCommand()
 
-    def _healthy(self, failures_before: int, command) -> bool:
-        counters = self.controller.counters
-        self._consecutive = (self._consecutive + 1) if counters.qp_failures > failures_before else 0
-        finite = all(np.all(np.isfinite(v)) for v in (command.tau_ff, command.qd_des, command.kd))
-        return finite and self._consecutive < self.max_consecutive_failures
+    def _unhealthy(self, tsc_failed: bool, command) -> str | None:
+        """Why the controller is unhealthy after this tick, or None when it is healthy."""
+        self._consecutive = (self._consecutive + 1) if tsc_failed else 0
+        if not all(np.all(np.isfinite(v)) for v in (command.tau_ff, command.qd_des, command.kd)):
+            return "non-finite command"
+        if self._consecutive >= self.max_consecutive_failures:
+            return f"{self._consecutive} TSC failures in a row"
+        return None
 
     def run(self) -> RuntimeStats:
         """Serve packets until the hardware goes quiet or a stop is requested."""
@@ -94,26 +100,34 @@ class RuntimeNode:
             start = time.perf_counter_ns()
             command = self.controller.step(packet, self._velocity())
             self.stats.tick_us.append((time.perf_counter_ns() - start) * 1e-3)
-            if not self._healthy(failures_before, command):
+            tsc_failed = self.controller.counters.qp_failures > failures_before
+            reason = self._unhealthy(tsc_failed, command)
+            if reason is not None:
                 self.hardware.arm(ArmAction.DISARM)
                 self.stats.disarmed_unhealthy = True
+                self.stats.disarm_reason, self.stats.disarm_time = reason, float(packet.hw_time)
                 break
             self.hardware.send(command)
             self.stats.answered += 1
-            self._record(packet)
+            self._record(packet, tsc_failed)
         self.stats.rejected_packets += self.controller.counters.rejected_packets + self.hardware.rejected_messages
         self.stats.skipped_packets = self.hardware.skipped_packets
         return self.stats
 
-    def _record(self, packet) -> None:
-        state = self.controller.state
+    def _record(self, packet, tsc_failed: bool) -> None:
+        controller = self.controller
+        state = controller.state
         if state is None:
             return
-        target = self.controller.step_target
+        target = controller.step_target
+        stance = controller.gait.phase().stance
         row = {"seq": packet.seq, "hw_time": packet.hw_time, "com_position": state.com,
                "com_velocity": state.com_velocity, "rotation": state.rotation,
-               "gait_frequency_scale": self.controller.k,
-               "step_target": np.full(3, np.nan) if target is None else target}
+               "gait_frequency_scale": controller.k,
+               "step_target": np.full(3, np.nan) if target is None else target,
+               "stance_side": -1 if stance is None else SIDES.index(stance),
+               "sole": [state.sole[side] for side in SIDES], "yaw_ref": controller.yaw_ref,
+               "tsc_failed": tsc_failed, "tsc_status": last_tsc_status(controller.tsc)}
         for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
 
@@ -121,8 +135,11 @@ class RuntimeNode:
         """The runtime's log streams (see `write_log`)."""
         counters = self.controller.counters
         arrays = {f"estimate/{name}": np.array(values) for name, values in self.rows.items()}
-        if "estimate/seq" in arrays:
-            arrays["estimate/seq"] = arrays["estimate/seq"].astype(np.int64)
+        for name in ("seq", "stance_side", "tsc_status"):
+            if f"estimate/{name}" in arrays:
+                arrays[f"estimate/{name}"] = arrays[f"estimate/{name}"].astype(np.int64)
+        if "estimate/tsc_failed" in arrays:
+            arrays["estimate/tsc_failed"] = arrays["estimate/tsc_failed"].astype(bool)
         arrays.update({"timing/tick_us": np.array(self.stats.tick_us), "timing/tsc_us": np.array(counters.tsc_us),
                        "timing/lmpc_solve_us": np.array(counters.lmpc_solve_us)})
         arrays.update(terrain_arrays(self.controller.terrain.history))
@@ -132,16 +149,21 @@ class RuntimeNode:
         """Write the runtime log, a NumPy .npz: estimate/* one row per answered packet (seq,
         hw_time s, com_position m world, com_velocity m/s world, rotation base->world,
         gait_frequency_scale K of eq. 15, step_target: the planned step of the swing foot, m
-        world, NaN when none), timing/* compute samples in microseconds, terrain/* one row per
-        terrain plane estimate (`terrain_arrays`), and meta (JSON: strategy, counters, the terrain
-        estimates rejected as too steep)."""
+        world, NaN when none, kept from the last walking tick while standing; stance_side: the
+        gait's stance foot, 0 left, 1 right, -1 standing; sole: the estimated sole points, left
+        and right, m world; yaw_ref: the heading reference, rad from world x; tsc_failed: the TSC
+        QP failed this tick; tsc_status: its OSQP status code, `last_tsc_status`), timing/*
+        compute samples in microseconds, terrain/* one row per terrain plane estimate
+        (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
+        disarm_reason and disarm_time (s), the terrain estimates rejected as too steep)."""
         import json
 
         counters = self.controller.counters
         meta = {"strategy": self.controller.strategy, "answered": self.stats.answered,
                 "rejected_packets": self.stats.rejected_packets, "rearms": self.stats.rearms,
                 "skipped_packets": self.stats.skipped_packets,
-                "disarmed_unhealthy": self.stats.disarmed_unhealthy, "qp_failures": counters.qp_failures,
+                "disarmed_unhealthy": self.stats.disarmed_unhealthy, "disarm_reason": self.stats.disarm_reason,
+                "disarm_time": self.stats.disarm_time, "qp_failures": counters.qp_failures,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
                 "terrain_rejected": self.controller.terrain.rejected}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
@@ -150,6 +172,15 @@ class RuntimeNode:
         """Stop the controller's threads and close the hardware."""
         self.controller.close()
         self.hardware.close()
+
+
+def last_tsc_status(tsc) -> int:
+    """OSQP's status code of the TSC's last solve (`osqp.SolverStatus`: 1 solved, 2 solved
+    inaccurately, 3 primal infeasible, 7 iteration limit, ...), 0 before the first solve. The
+    controller keeps no `TscResult`, so this reads the solver's info where `tsc.solve` reads it
+    (OSQP's extension object, pinned by tests/runtime/test_tsc_osqp.py)."""
+    solver = getattr(tsc._solver, "_solver", None)
+    return int(solver.info.status_val) if solver is not None else 0
 
 
 def terrain_arrays(history) -> dict[str, np.ndarray]:
