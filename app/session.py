@@ -177,7 +177,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     if (out / "runtime.npz").exists():
         with np.load(out / "runtime.npz", allow_pickle=False) as data:
             runtime_log = {name: data[name] for name in data.files}
-    summary = summarize(emulator_log, runtime_log, controller, _armed_wall_time(out / "sim.out") or wall)
+    summary = summarize(emulator_log, runtime_log, controller, _armed_wall_time(out / "sim.out") or wall, config)
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
     write_summary(summary, out / "summary.json")
     if plots:

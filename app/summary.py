@@ -5,10 +5,33 @@ All figures SI: distances in m, velocities in m/s, times in s (compute times in 
 angles in degrees where the key says `_deg`. The base height deviation is measured from the
 base height at the start (the nominal stance); the final speed is the mean horizontal CoM
 velocity over the last 0.5 s. The real-time factor is simulated seconds per wall second of the
-emulator's armed run (process start-up excluded). The forward velocity is measured in the heading
-frame of the robot at the start of the window, over the window where the scenario commands a
-non-zero forward velocity, from `SETTLE_S` after the command starts (the stand-to-walk
-transition is not tracking).
+emulator's armed run (process start-up excluded).
+
+`fall` is null when the robot survived the scenario's duration, else: `time` (s), `kind`
+("torso_height" or "tilt": the emulator's fall detection; "disarm": the runtime disarmed itself as
+unhealthy, `time` its hw_time; or how the run ended early, e.g. "interrupted") and `reason` (the
+emulator's text, or "disarm: " and the runtime's reason). `survived` is `fall` is null;
+`fall_time` is `fall`'s time.
+
+Velocity tracking is measured in the heading frame: at each tick the true CoM velocity is rotated
+by the base's yaw (x along the robot's heading), the yaw rate is the base yaw's derivative, and
+each is averaged over one stride (`stride_window_s`: two steps, the centred moving mean, ticks
+without a whole window left out) so the sway cancels. Over the commanded window (every tick whose
+velocity command is not zero, from `SETTLE_S` after that command value started: the stand-to-walk
+transition is not tracking, up to a fall), `velocity_tracking` gives for forward (m/s), lateral
+(m/s) and yaw rate (rad/s) the mean commanded and measured values and the mean and RMS error
+(measured minus commanded). `mean_forward_velocity` is that measured forward mean (it used to be
+the net displacement along the starting heading over the window, which reads a turning walk as
+nearly standing) and `commanded_forward_velocity` the commanded one.
+
+`recovery`, for a scenario with pushes, has per push (from the emulator's push events): start and
+duration (s), `touchdowns` from the push's start to the next push or the end, `steps_to_rest` the
+touchdowns from the push's start until the robot is at rest (null if it never is), `settle_time_s`
+from the push's end until the CoM's horizontal speed stays below `REST_SPEED` with both feet down
+(null if it does not by the next push or the end), `standing_within_2s` whether that happens within
+`STANDING_WITHIN_S` of the push's end, and at the last tick before the next push or the end the
+stance: `final_stance_width_m` and `final_stagger_m`, the left sole's midpoint (mid heel-toe) from
+the right one's across and along the heading (positive: left foot to the left, ahead).
 
 On a terrain that is not flat, `terrain` compares the runtime's terrain estimates (one per
 touchdown, from proprioception; `stepmpc.runtime.terrain`) with the scenario's terrain: the
@@ -20,6 +43,7 @@ the farthest x the CoM reached before the fall or the end.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +53,13 @@ from stepmpc.model import yaw_of
 from stepmpc.stats import median_p99
 
 SETTLE_S = 2.0  # s after a walking command starts before its velocity tracking is measured
+# At rest: slower than this with both feet down. Fixed here, not the gait's rest_speed (0.4 m/s, when
+# walking may stop at a touchdown): a standing robot sways at a few cm/s, and a summary figure must
+# not move when the controller is retuned.
+REST_SPEED = 0.1  # m/s
+STANDING_WITHIN_S = 2.0  # s after a push's end by which a recovery counts as standing
+PUSH_EVENT = re.compile(r"push .* for ([0-9.eE+-]+) s")  # the emulator's push event text
+FALL_KINDS = {"torso height": "torso_height", "torso tilt": "tilt"}  # emulator fall_reason prefix -> kind
 
 
 def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -83,6 +114,142 @@ def forward_window(time: np.ndarray, commanded_forward: np.ndarray) -> np.ndarra
     return walking & (time >= start)
 
 
+def centred_mean(values: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean of `values` (along axis 0) over `n` samples (made odd), NaN where the
+    window is not whole."""
+    values = np.asarray(values, float)
+    half = max(n, 1) // 2
+    out = np.full(values.shape, np.nan)
+    if values.shape[0] < 2 * half + 1:
+        return out
+    sums = np.cumsum(np.concatenate([np.zeros((1,) + values.shape[1:]), values]), axis=0)
+    width = 2 * half + 1
+    out[half: values.shape[0] - half] = (sums[width:] - sums[:-width]) / width
+    return out
+
+
+def heading_velocity(time: np.ndarray, base_quat_xyzw: np.ndarray, com_velocity: np.ndarray,
+                     window_s: float) -> np.ndarray:
+    """(n, 3): forward and lateral CoM velocity (m/s) in the heading frame (x along the base's yaw)
+    and the yaw rate (rad/s, the base yaw's derivative), each the centred mean over `window_s`
+    (NaN where the window is not whole). World-frame inputs, one row per tick."""
+    time = np.asarray(time, float)
+    if time.size < 2:
+        return np.full((time.size, 3), np.nan)
+    yaw = np.unwrap(yaw_of(quat_to_matrix(base_quat_xyzw)))
+    c, s = np.cos(yaw), np.sin(yaw)
+    v = np.asarray(com_velocity, float)
+    raw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], np.gradient(yaw, time)], axis=1)
+    return centred_mean(raw, int(round(window_s / np.median(np.diff(time)))))
+
+
+def command_window(time: np.ndarray, commanded: np.ndarray, end_time: float | None = None) -> np.ndarray:
+    """Mask of the ticks whose velocity command (n, 3: forward, lateral, yaw rate) is not zero, from
+    `SETTLE_S` after that command value started, and before `end_time` (s, e.g. a fall)."""
+    commanded = np.asarray(commanded, float)
+    moving = np.any(np.abs(commanded) > 1e-9, axis=1)
+    changed = np.concatenate([[True], np.any(commanded[1:] != commanded[:-1], axis=1)])
+    started = time[np.maximum.accumulate(np.where(changed, np.arange(time.size), 0))]
+    window = moving & (time >= started + SETTLE_S)
+    return window if end_time is None else window & (time < end_time)
+
+
+def velocity_tracking(measured: np.ndarray, commanded: np.ndarray, window: np.ndarray,
+                      period: float) -> dict | None:
+    """Mean commanded and measured values, mean and RMS error of (forward, lateral, yaw rate) over
+    the ticks of `window` where `measured` is defined (see module docstring); None if none."""
+    use = window & np.all(np.isfinite(measured), axis=1)
+    if not use.any():
+        return None
+    error = measured[use] - commanded[use]
+    out = {"window_s": float(use.sum() * period)}
+    for i, name in enumerate(("forward", "lateral", "yaw_rate")):
+        out[name] = {"commanded": float(np.mean(commanded[use, i])), "measured": float(np.mean(measured[use, i])),
+                     "mean_error": float(np.mean(error[:, i])), "rms_error": float(np.sqrt(np.mean(error[:, i] ** 2)))}
+    return out
+
+
+def fall_of(outcome: dict, runtime_meta: dict | None, runtime_time: np.ndarray | None = None) -> dict | None:
+    """The `fall` entry (see module docstring) from the emulator's outcome and the runtime log's
+    meta; `runtime_time` (s), the runtime's answered packets, dates a disarm in a log older than
+    `disarm_time`. None when the run reached its duration."""
+    rmeta = runtime_meta or {}
+    if rmeta.get("disarmed_unhealthy"):
+        when = rmeta.get("disarm_time")
+        if when is None and runtime_time is not None and len(runtime_time):
+            when = float(runtime_time[-1])
+        reason = f"disarm: {rmeta.get('disarm_reason') or 'unhealthy'}"
+        if outcome.get("fallen"):
+            reason += f"; then {outcome.get('fall_reason')} at {outcome.get('fall_time'):.3f} s"
+        return {"time": when, "kind": "disarm", "reason": reason}
+    if outcome.get("fallen"):
+        text = str(outcome.get("fall_reason") or "")
+        kind = next((k for prefix, k in FALL_KINDS.items() if text.startswith(prefix)), "other")
+        return {"time": outcome.get("fall_time"), "kind": kind, "reason": text}
+    if outcome.get("end") != "duration":
+        end = str(outcome.get("end"))
+        return {"time": outcome.get("time"), "kind": end.replace(" ", "_"), "reason": f"the run ended early: {end}"}
+    return None
+
+
+def push_events(events: dict[str, np.ndarray]) -> list[tuple[float, float]]:
+    """(start, duration) in s of every push in an emulator log's event stream."""
+    return [(float(t), float(match.group(1))) for t, text in zip(events.get("time", []), events.get("text", []))
+            if (match := PUSH_EVENT.match(str(text)))]
+
+
+def sole_midpoints(model, truth: dict[str, np.ndarray], tick: int) -> np.ndarray:
+    """(2, 3): the left and right soles' midpoints (mid heel-toe) at a tick of the ground truth, m, world."""
+    from stepmpc.model import SIDES
+
+    q = model.configuration(truth["joint_position"][tick], truth["base_position"][tick],
+                            truth["base_quat_xyzw"][tick])
+    points = model.contact_points_in_world(q)
+    return np.array([0.5 * (points[f"{side}_heel"] + points[f"{side}_toe"]) for side in SIDES])
+
+
+def recovery(truth: dict[str, np.ndarray], pushes: list[tuple[float, float]], robot) -> list[dict]:
+    """Per push, the recovery figures of the module docstring, from the ground truth; `robot` the
+    robot config (for the soles' kinematics)."""
+    from stepmpc.model import RobotModel
+
+    time = truth["hw_time"]
+    if time.size == 0:
+        return []
+    model = RobotModel(robot)
+    speed = np.linalg.norm(truth["com_velocity"][:, :2], axis=1)
+    at_rest = (speed < REST_SPEED) & np.all(truth["contact"] > 0.5, axis=1)
+    steps = touchdowns(time, truth["contact"])
+    out = []
+    for k, (start, duration) in enumerate(pushes):
+        end = start + duration
+        until = pushes[k + 1][0] if k + 1 < len(pushes) else np.inf
+        span = np.flatnonzero((time >= start) & (time < until))
+        if span.size == 0:
+            continue
+        after = span[time[span] >= end]
+        # Rest from the first tick after which every tick of the span is at rest.
+        unrest = after[~at_rest[after]]
+        rest_tick = None
+        if after.size and at_rest[after[-1]]:
+            rest_tick = after[0] if unrest.size == 0 else unrest[-1] + 1
+        last = span[-1]
+        mid = sole_midpoints(model, truth, last)
+        yaw = float(yaw_of(quat_to_matrix(truth["base_quat_xyzw"][last])))
+        apart = mid[0, :2] - mid[1, :2]
+        settle = None if rest_tick is None else float(time[rest_tick] - end)
+        out.append({
+            "start_s": start, "duration_s": duration,
+            "touchdowns": sum(1 for tick, _ in steps if span[0] <= tick <= last),
+            "steps_to_rest": None if rest_tick is None else sum(1 for tick, _ in steps if span[0] <= tick <= rest_tick),
+            "settle_time_s": settle,
+            "standing_within_2s": settle is not None and settle <= STANDING_WITHIN_S,
+            "final_stance_width_m": float(-np.sin(yaw) * apart[0] + np.cos(yaw) * apart[1]),
+            "final_stagger_m": float(np.cos(yaw) * apart[0] + np.sin(yaw) * apart[1]),
+        })
+    return out
+
+
 def terrain_slope_errors(terrain, estimates: dict[str, np.ndarray], est_time: np.ndarray, est_com: np.ndarray,
                          truth_time: np.ndarray, truth_com: np.ndarray) -> np.ndarray:
     """Estimated minus true terrain slope at each terrain estimate, rad. `estimates` holds the
@@ -120,28 +287,29 @@ def _final_speed(time: np.ndarray, com_velocity: np.ndarray, window_s: float = 0
     return float(np.linalg.norm(np.mean(com_velocity[last, :2], axis=0)))
 
 
-def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str, wall_time_s: float) -> dict:
+def stride_window_s(gait) -> float:
+    """One stride, two steps of the gait config's stance duration, s: the velocity tracking's window."""
+    return 2.0 * gait.stance_duration
+
+
+def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str, wall_time_s: float,
+              config) -> dict:
     """The session summary (see module docstring) from an emulator `SessionLog` and the runtime's
-    .npz contents (None if the runtime left no log)."""
+    .npz contents (None if the runtime left no log); `config` the session's (robot and gait)."""
     meta = emulator_log.meta
     outcome = meta.get("outcome", {})
     truth = emulator_log["truth"]
     time = truth["hw_time"]
     rotation = quat_to_matrix(truth["base_quat_xyzw"])
     com = truth["com_position"]
+    rmeta = json.loads(str(runtime_log["meta"])) if runtime_log is not None and "meta" in runtime_log else None
+    fall = fall_of(outcome, rmeta, None if runtime_log is None else runtime_log.get("estimate/hw_time"))
     velocity_cmd = emulator_log.streams.get("velocity", {})
-    commanded = velocity_cmd.get("forward", np.zeros_like(time))
-    window = forward_window(time, commanded)
-    if window.sum() > 1:
-        idx = np.flatnonzero(window)
-        heading = yaw_of(rotation[idx[0]])
-        direction = np.array([np.cos(heading), np.sin(heading)])
-        span = time[idx[-1]] - time[idx[0]]
-        mean_forward = float(direction @ (com[idx[-1], :2] - com[idx[0], :2]) / span)
-        commanded_forward = float(np.mean(commanded[idx]))
-    else:
-        mean_forward = commanded_forward = 0.0
-    fallen = bool(outcome.get("fallen", False))
+    commanded = np.stack([velocity_cmd.get(name, np.zeros_like(time)) for name in ("forward", "lateral", "yaw_rate")],
+                         axis=1) if time.size else np.zeros((0, 3))
+    measured = heading_velocity(time, truth["base_quat_xyzw"], truth["com_velocity"], stride_window_s(config.gait))
+    period = float(np.median(np.diff(time))) if time.size > 1 else 0.0
+    tracking = velocity_tracking(measured, commanded, command_window(time, commanded, fall and fall["time"]), period)
     status = emulator_log.streams.get("status", {})
     summary = {
         "scenario": meta["scenario"],
@@ -149,13 +317,15 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         "seed": meta["seed"],
         "state_source": meta.get("state_source", "sensors"),
         "timing": meta.get("timing"),
-        "survived": not fallen and outcome.get("end") == "duration",
+        "survived": fall is None,
         "end": outcome.get("end"),
-        "fall_time": outcome.get("fall_time"),
+        "fall": fall,
+        "fall_time": None if fall is None else fall["time"],
         "duration_s": float(time[-1]) if time.size else 0.0,
         "distance_m": float(np.linalg.norm(com[-1, :2] - com[0, :2])) if time.size else 0.0,
-        "mean_forward_velocity": mean_forward,
-        "commanded_forward_velocity": commanded_forward,
+        "mean_forward_velocity": tracking["forward"]["measured"] if tracking else 0.0,
+        "commanded_forward_velocity": tracking["forward"]["commanded"] if tracking else 0.0,
+        "velocity_tracking": tracking,
         "max_tilt_deg": float(np.max(tilt_deg(rotation))) if time.size else 0.0,
         "max_base_height_deviation_m": float(np.max(np.abs(truth["base_position"][:, 2]
                                                          - truth["base_position"][0, 2]))) if time.size else 0.0,
@@ -174,6 +344,9 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
     }
     if status and "drive_mode" in status:
         summary["final_drive_mode"] = int(status["drive_mode"][-1])
+    pushes = push_events(emulator_log.streams.get("event", {}))
+    if pushes:
+        summary["recovery"] = recovery(truth, pushes, config.robot)
     if runtime_log is not None:
         summary.update(_runtime_figures(runtime_log, truth, rotation))
     terrain = scenario_terrain(meta)
