@@ -12,19 +12,34 @@
     terrain.png   (Fig. 3, on a terrain that is not flat) (a) the swing time of each step at its
                   touchdown's x over the terrain profile, (b) commanded and measured forward
                   velocity, (c) torso pitch
+    recovery.png  (a scenario with a push; recovery-N.png for the N-th push after the first) from
+                  RECOVERY_BEFORE_S before the push to RECOVERY_AFTER_S after its end: the top
+                  view in the heading frame at the push (origin at the CoM then) of the CoM, the
+                  capture point (ground truth, the pendulum's length the CoM above the ground),
+                  the steps taken (heel-toe) and planned (the runtime's step target per tick, and
+                  at each step's end); against time: the CoP along each foot (sole frame, from
+                  the ground truth's foot_wrench, where the normal force is at least COP_FZ_MIN)
+                  between the heel and toe limits, the normal force per foot, the joints within
+                  1 % of their effort limit (the applied torque of the sensor packets), and the
+                  bounds active: the planned step within STRIDE_BOUND_TOL of the stride limit's
+                  forward, lateral_min (no crossing) or lateral_max bound, and the ticks whose
+                  TSC QP failed (from the runtime log)
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
 from stepmpc.model import yaw_of
-from .summary import pitch_deg, quat_to_matrix, scenario_terrain, swings
+from .summary import pitch_deg, push_events, quat_to_matrix, scenario_terrain, swings
 
-_PUSH_EVENT = re.compile(r"push .* for ([0-9.eE+-]+) s")  # the emulator's push event text
+RECOVERY_BEFORE_S = 0.5  # s of recovery.png before the push
+RECOVERY_AFTER_S = 2.5  # s of recovery.png after the push's end
+COP_FZ_MIN = 10.0  # N: a CoP is drawn for a foot bearing at least this much
+STRIDE_BOUND_TOL = 1e-3  # m: a planned step this close to a stride bound has it active
+SIDE_COLORS = {"left": "tab:red", "right": "tab:orange"}
 
 
 def _pyplot():
@@ -107,6 +122,146 @@ def _plot_swing_over_terrain(ax, steps: list[dict], truth: dict[str, np.ndarray]
     ax.set_ylabel("swing time [s]", color="tab:red")
 
 
+def cop_in_feet(wrench: np.ndarray, sole_rotation: np.ndarray, fz_min: float = COP_FZ_MIN) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick and foot (n, 2): the CoP in the sole frame {F} (m, (n, 2, 2): along the foot, x,
+    and across it, y, from the sole point; NaN where the normal force is below `fz_min` N) and
+    the normal force (N, (n, 2)). `wrench` (n, 2, 6): the ground's force and moment about the sole
+    point on each foot, world axes (the ground truth's foot_wrench); `sole_rotation` (n, 2, 3, 3)
+    sole -> world. A CoP p on the sole gives the moment p x f: m_x = p_y f_z, m_y = -p_x f_z."""
+    force = np.einsum("nsji,nsj->nsi", sole_rotation, wrench[..., :3])
+    moment = np.einsum("nsji,nsj->nsi", sole_rotation, wrench[..., 3:])
+    fz = force[..., 2]
+    loaded = fz >= fz_min
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cop = np.stack([-moment[..., 1] / fz, moment[..., 0] / fz], axis=-1)
+    cop[~loaded] = np.nan
+    return cop, fz
+
+
+def joints_at_torque_limit(joint_torque: np.ndarray, effort_limit: np.ndarray, within: float = 0.01) -> np.ndarray:
+    """Per tick, how many joints apply a torque within `within` (a fraction) of their effort limit."""
+    return np.sum(np.abs(joint_torque) >= (1.0 - within) * np.asarray(effort_limit), axis=1)
+
+
+def stride_bounds_active(step_target: np.ndarray, sole: np.ndarray, stance_side: np.ndarray, yaw_ref: np.ndarray,
+                         limit, tol: float = STRIDE_BOUND_TOL) -> dict[str, np.ndarray]:
+    """Per runtime tick, whether the planned step (stance sole to `step_target`, heading frame of
+    `yaw_ref`) is within `tol` m of a bound of the stride limit (`config.gait.stride_limit`): the
+    fore-aft bound `forward`, the no-crossing bound `lateral_min`, the outer bound `lateral_max`.
+    False while standing (`stance_side` -1). World inputs from the runtime log (m, rad)."""
+    walking = np.asarray(stance_side) >= 0
+    rows = np.arange(len(stance_side))
+    stance = sole[rows, np.where(walking, stance_side, 0), :2]
+    delta = step_target[:, :2] - stance
+    c, s = np.cos(yaw_ref), np.sin(yaw_ref)
+    forward, across = c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]
+    outward = np.where(np.asarray(stance_side) == 1, 1.0, -1.0) * across  # the swing foot is on the other side
+    with np.errstate(invalid="ignore"):
+        return {"forward": walking & (np.abs(forward) >= limit.forward - tol),
+                "lateral_min": walking & (outward <= limit.lateral_min + tol),
+                "lateral_max": walking & (outward >= limit.lateral_max - tol)}
+
+
+def _recovery_figure(plt, log, truth: dict[str, np.ndarray], runtime: dict | None, config, push: tuple[float, float],
+                     steps: list[dict]):
+    """recovery.png of one push: see the module docstring."""
+    from stepmpc.model import GRAVITY, SIDES, RobotModel
+
+    start, duration = push
+    time = truth["hw_time"]
+    ticks = np.flatnonzero((time >= start - RECOVERY_BEFORE_S) & (time <= start + duration + RECOVERY_AFTER_S))
+    model = RobotModel(config.robot)
+    # The heading frame at the push: origin at the CoM, x along the base's yaw.
+    at_push = min(int(np.searchsorted(time, start)), len(time) - 1)
+    yaw0 = float(yaw_of(quat_to_matrix(truth["base_quat_xyzw"][at_push])))
+    origin = truth["com_position"][at_push, :2]
+    to_heading = np.array([[np.cos(yaw0), np.sin(yaw0)], [-np.sin(yaw0), np.cos(yaw0)]])
+
+    def heading(points):
+        return (np.asarray(points, float)[..., :2] - origin) @ to_heading.T
+
+    fig = plt.figure(figsize=(12, 9))
+    grid = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.0])
+    top = fig.add_subplot(grid[:, 0])
+    com = truth["com_position"][ticks]
+    terrain = scenario_terrain(log.meta)
+    ground = terrain.height(com[:, 0], com[:, 1]) if terrain is not None else 0.0
+    height = np.maximum(com[:, 2] - ground, 0.2)  # the pendulum's length: the CoM above the ground
+    capture = com[:, :2] + truth["com_velocity"][ticks, :2] / np.sqrt(GRAVITY / height)[:, None]
+    top.plot(*heading(com).T, color="tab:blue", label="CoM")
+    top.plot(*heading(capture).T, color="tab:purple", label="capture point")
+    t_lo, t_hi = time[ticks[0]], time[ticks[-1]]
+    labelled = set()
+    for step in (s for s in steps if t_lo <= s["time"] <= t_hi):
+        seg = heading(np.array([step["heel"], step["toe"]]))
+        top.plot(seg[:, 0], seg[:, 1], color=SIDE_COLORS[step["side"]], lw=3,
+                 label=None if step["side"] in labelled else f"taken step, {step['side']}")
+        labelled.add(step["side"])
+    if runtime is not None and "estimate/stance_side" in runtime:
+        rt = runtime["estimate/hw_time"]
+        rows = np.flatnonzero((rt >= t_lo) & (rt <= t_hi) & (runtime["estimate/stance_side"] >= 0))
+        if rows.size:
+            # The runtime's world is its estimate's: moved onto the ground truth by the CoM estimate's error.
+            truth_rows = np.clip(np.searchsorted(time, rt[rows]), 0, len(time) - 1)
+            planned = (runtime["estimate/step_target"][rows, :2] + truth["com_position"][truth_rows, :2]
+                       - runtime["estimate/com_position"][rows, :2])
+            top.plot(*heading(planned).T, ".", color="tab:green", ms=2, alpha=0.4, label="planned step (per tick)")
+            # The last plan of each step: before the stance foot changes.
+            last = np.flatnonzero(np.diff(np.concatenate([runtime["estimate/stance_side"][rows], [-2]])) != 0)
+            top.plot(*heading(planned[last]).T, "x", color="tab:green", ms=8, mew=2, label="planned step at touchdown")
+    top.set_xlabel("x along the heading at the push [m]")
+    top.set_ylabel("y [m]")
+    top.set_aspect("equal", adjustable="box")
+    top.legend(fontsize=7, loc="best")
+    top.set_title(f"top view, push at {start:.2f} s for {duration:.2f} s", fontsize=9)
+
+    axes = [fig.add_subplot(grid[i, 1]) for i in range(4)]
+    t = time[ticks]
+    rotation = np.array([[model.foot_placement(model.configuration(truth["joint_position"][k],
+                                                                   truth["base_position"][k],
+                                                                   truth["base_quat_xyzw"][k]), side).rotation
+                          for side in SIDES] for k in ticks]).reshape(-1, 2, 3, 3)
+    cop, fz = cop_in_feet(truth["foot_wrench"][ticks], rotation)
+    foot = config.robot.foot
+    for i, side in enumerate(SIDES):
+        axes[0].plot(t, cop[:, i, 0], color=SIDE_COLORS[side], label=side)
+        axes[1].plot(t, fz[:, i], color=SIDE_COLORS[side], label=side)
+    axes[0].axhline(foot.toe_length, ls="--", color="k", lw=1)
+    axes[0].axhline(-foot.heel_length, ls="--", color="k", lw=1)
+    axes[0].set_ylabel("CoP along foot [m]\n(toe +, heel -)")
+    axes[1].set_ylabel("normal force [N]")
+    # The emulator's touchdown impacts peak at several kN for a tick: the scale is the TSC's F_z^max.
+    fz_max = config.tsc.contact.fz_max
+    axes[1].set_ylim(0.0, fz_max)
+    if fz.size and np.nanmax(fz) > fz_max:
+        axes[1].text(0.01, 0.9, f"peak {np.nanmax(fz):.0f} N (clipped)", transform=axes[1].transAxes, fontsize=7)
+    limits = np.array([j.effort_limit for j in config.robot.actuated_joints])
+    sensor = log["sensor"]
+    srows = np.flatnonzero((sensor["hw_time"] >= t_lo) & (sensor["hw_time"] <= t_hi))
+    axes[2].step(sensor["hw_time"][srows], joints_at_torque_limit(sensor["joint_torque"][srows], limits), where="post",
+                 color="tab:brown")
+    axes[2].set_ylabel("joints at torque\nlimit (1 %)")
+    if runtime is not None and "estimate/stance_side" in runtime:
+        rt = runtime["estimate/hw_time"]
+        rows = np.flatnonzero((rt >= t_lo) & (rt <= t_hi))
+        active = stride_bounds_active(runtime["estimate/step_target"][rows], runtime["estimate/sole"][rows],
+                                      runtime["estimate/stance_side"][rows], runtime["estimate/yaw_ref"][rows],
+                                      config.gait.stride_limit)
+        active["TSC failed"] = runtime["estimate/tsc_failed"][rows].astype(bool)
+        for level, (name, flags) in enumerate(active.items()):
+            axes[3].fill_between(rt[rows], level + 0.1, level + 0.9, where=flags, step="post", color=f"C{level}")
+        axes[3].set_yticks(np.arange(len(active)) + 0.5, list(active))
+        axes[3].set_ylim(0, len(active))
+    axes[3].set_ylabel("active bound")
+    for ax in axes:
+        ax.axvspan(start, start + duration, color="tab:red", alpha=0.15)
+        ax.set_xlim(t_lo, t_hi)
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{log.meta['scenario']}: recovery from the push")
+    return fig
+
+
 def session_plots(out_dir: Path, config) -> list[Path]:
     """Write the plots of a session directory; returns their paths."""
     from stepmpc.session_log import read_log
@@ -121,8 +276,7 @@ def session_plots(out_dir: Path, config) -> list[Path]:
         with np.load(out_dir / "runtime.npz", allow_pickle=False) as data:
             runtime = {name: data[name] for name in data.files}
     outcome = log.meta.get("outcome", {})
-    pushes = [(float(t), float(match.group(1))) for t, text in zip(log["event"]["time"], log["event"]["text"])
-              if (match := _PUSH_EVENT.match(str(text)))]
+    pushes = push_events(log["event"])
     steps = footsteps(truth, config)
     written = []
 
@@ -182,4 +336,8 @@ def session_plots(out_dir: Path, config) -> list[Path]:
             ax.set_title(f"({label})", loc="left")
         fig.suptitle(f"{log.meta['scenario']}: terrain not given to the controller")
         save(fig, "terrain.png")
+    for i, push in enumerate(pushes):
+        if np.any((time >= push[0]) & (time <= push[0] + push[1] + RECOVERY_AFTER_S)):
+            save(_recovery_figure(plt, log, truth, runtime, config, push, steps),
+                 "recovery.png" if i == 0 else f"recovery-{i + 1}.png")
     return written

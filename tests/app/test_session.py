@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from stepmpc.commandline import pin_to_cpu
-from stepmpc.config import ConfigError, load_config
+from stepmpc.config import OVERRIDES_ENV, ConfigError, load_config
 from stepmpc.app.session import run_session
 
 CONTROLLER = "lmpc"  # the paper's controller, the sessions' default; the baselines: tests/experiments
@@ -56,10 +56,17 @@ def test_walks_forward_at_the_commanded_velocity(tmp_path):
 
 
 def test_recovers_from_the_papers_push(tmp_path):
-    summary = run_session("push", CONTROLLER, out_dir=tmp_path, duration=4.5, plots=False, progress=None)
-    assert summary["survived"], summary
+    summary = run_session("push", CONTROLLER, out_dir=tmp_path, duration=4.5, progress=None)
+    assert summary["survived"] and summary["fall"] is None, summary
     assert summary["steps"] >= 1
     assert summary["final_speed_mps"] < 0.15
+    (push,) = summary["recovery"]
+    assert push["start_s"] == pytest.approx(1.0) and push["duration_s"] == pytest.approx(0.2)
+    assert 1 <= push["steps_to_rest"] <= push["touchdowns"] == summary["steps"]
+    assert push["standing_within_2s"] and 0.0 < push["settle_time_s"] < 2.0
+    assert 0.15 < push["final_stance_width_m"] < 0.45 and abs(push["final_stagger_m"]) < 0.1
+    assert summary["velocity_tracking"] is None  # standing: nothing commanded
+    assert (tmp_path / "recovery.png").stat().st_size > 0
     # Adaptive gait frequency, eq. (15): the push quickens the steps, inside K's range, and K
     # returns to its nominal 1 once the robot has come to rest.
     agf = load_config().gait.adaptive_frequency
@@ -68,6 +75,20 @@ def test_recovers_from_the_papers_push(tmp_path):
     assert agf.k_min - 1e-9 <= k.min() and k.max() <= agf.k_max + 1e-9
     assert k.max() > 1.3  # the push was felt
     assert abs(k[time > time[-1] - 0.5] - 1.0).max() < 0.05
+
+
+def test_a_runtime_that_disarms_itself_reports_a_disarm_fall_with_its_time(tmp_path, monkeypatch):
+    # A TSC that can never converge (10 iterations to 1e-12): every QP fails, and the node disarms
+    # at the 50th failure in a row, 0.1 s in at 500 Hz.
+    monkeypatch.setenv(OVERRIDES_ENV, json.dumps(["tsc.solver.max_iter=10", "tsc.solver.eps_abs=1e-12",
+                                                  "tsc.solver.eps_rel=1e-12"]))
+    summary = run_session("stand", CONTROLLER, out_dir=tmp_path, duration=2.0, plots=False, progress=None)
+    assert not summary["survived"]
+    assert summary["fall"] == {"time": pytest.approx(0.098), "kind": "disarm",
+                               "reason": "disarm: 50 TSC failures in a row"}
+    assert summary["fall_time"] == summary["fall"]["time"]
+    with np.load(tmp_path / "runtime.npz") as log:
+        assert (log["estimate/tsc_status"] == 7).all() and log["estimate/tsc_failed"].all()  # OSQP_MAX_ITER_REACHED
 
 
 def test_a_session_on_uneven_terrain_reports_the_slope_estimates_and_plots_them(tmp_path):
