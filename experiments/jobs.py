@@ -1,10 +1,11 @@
 """One push session as a campaign job: its parameters, its key, and the worker that runs it.
 
 A job's parameters are plain JSON (so a job list can be shipped to another machine): controller,
-push impulse (N s) and direction, seed, AGF on/off, the base scenario (its TOML text, so a job
-runs the same on a machine with the repository elsewhere), the simulated duration (s),
-the config directory and the configuration overrides in force when the campaign was made. The
-worker writes the job's scenario TOML under `<campaign>/scenarios/`, runs `stepmpc session` into
+push impulse (N s), direction (its label and its angle in degrees from the robot's heading,
+experiments.pushes) and start time (s), the gait it is pushed in (stand, or walk at push phase k
+of n over one stride), seed, AGF on/off, the base scenario (its TOML text, so a job runs the same
+on a machine with the repository elsewhere), the simulated duration (s), the config directory
+and the configuration overrides in force when the campaign was made. The worker writes the job's scenario TOML under `<campaign>/scenarios/`, runs `stepmpc session` into
 `<campaign>/sessions/<key>/` and returns the push-recovery figures (experiments.metrics).
 """
 
@@ -15,6 +16,7 @@ import os
 from pathlib import Path
 
 from .campaign import Job
+from .pushes import base_push, direction_angle, direction_label, write_push_scenario
 
 # AGF (Ding et al. 2022, eq. (15)) off: the gait frequency scale K pinned to its nominal 1.
 AGF_OFF = ["gait.adaptive_frequency.k_min=1.0", "gait.adaptive_frequency.k_max=1.0"]
@@ -28,17 +30,28 @@ def agf_overrides(agf: str) -> list[str]:
     return [] if agf == "on" else list(AGF_OFF)
 
 
-def job_key(controller: str, direction: str, impulse: float, agf: str, seed: int) -> str:
-    return f"{controller}-{direction}-{impulse:g}Ns-agf{agf}-s{seed}"
+def job_key(controller: str, direction: str, impulse: float, agf: str, seed: int,
+            phase: tuple[int, int] | None = None) -> str:
+    """The job's name: standing pushes keep the names they had before walking pushes existed (so
+    an older sweep directory resumes); a walking push at phase k of n adds `-walk<k>of<n>`."""
+    walking = "" if phase is None else f"-walk{phase[0]}of{phase[1]}"
+    return f"{controller}{walking}-{direction_label(direction)}-{impulse:g}Ns-agf{agf}-s{seed}"
 
 
-def push_job(controller: str, direction: str, impulse: float, agf: str, seed: int, base: Path,
-             sim_duration: float | None, config_dir: str | None, overrides: list[str]) -> Job:
-    """A push session job (see module docstring); `overrides` are the user's --set values."""
+def push_job(controller: str, direction: str | float, impulse: float, agf: str, seed: int, base: Path,
+             sim_duration: float | None, config_dir: str | None, overrides: list[str],
+             start: float | None = None, phase: tuple[int, int] | None = None) -> Job:
+    """A push session job (see module docstring); `overrides` are the user's --set values;
+    `start` the push's start (s, default the base scenario's); `phase` (k, n) makes it a walking
+    push at phase k of n (the base scenario must walk)."""
     agf_overrides(agf)  # refuse a bad value when the job is made, not when it runs
-    return Job(job_key(controller, direction, impulse, agf, seed), {
-        "controller": controller, "direction": direction, "impulse": float(impulse), "agf": agf,
-        "seed": int(seed), "base_scenario": Path(base).read_text(), "sim_duration": sim_duration,
+    base_text = Path(base).read_text()
+    start = float(base_push(base_text)["start"] if start is None else start)
+    return Job(job_key(controller, direction, impulse, agf, seed, phase), {
+        "controller": controller, "direction": direction_label(direction),
+        "direction_deg": direction_angle(direction), "impulse": float(impulse), "push_time": start,
+        "gait": "stand" if phase is None else "walk", "phase": None if phase is None else list(phase),
+        "agf": agf, "seed": int(seed), "base_scenario": base_text, "sim_duration": sim_duration,
         "config_dir": config_dir, "overrides": list(overrides),
     })
 
@@ -68,12 +81,12 @@ def run_push_job(job: Job, out_dir: Path) -> dict:
     from stepmpc.app.session import run_session
 
     from .metrics import session_metrics
-    from .pushes import write_push_scenario
 
     p = job.params
     overrides = session_overrides(p)
     scenario = write_push_scenario(Path(out_dir) / "scenarios" / f"{job.key}.toml", p["base_scenario"],
-                                   p["impulse"], p["direction"], sim_duration=p["sim_duration"])
+                                   p["impulse"], p["direction_deg"], sim_duration=p["sim_duration"],
+                                   start=p["push_time"])
     directory = session_dir(out_dir, job.key)
     try:
         run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],

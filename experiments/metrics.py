@@ -13,6 +13,10 @@ times in s, angles in degrees (`_deg`); world frame x forward, y left, z up.
                                rest speed, no touchdown, over the last REST_WINDOW_S); else None
     step_time_mean_s, step_time_min_s   touchdown-to-touchdown intervals after the push
     max_gait_frequency_scale   largest K of eq. (15) (Ding et al. 2022) in the runtime's log
+    push_after_touchdown_s, stance_at_push   the time from the last touchdown before the push to
+                               the push's start, and the side that touched down (the stance
+                               foot while walking): where in the actual gait the push came;
+                               None if no foot had touched down (standing)
 """
 
 from __future__ import annotations
@@ -76,6 +80,7 @@ def session_metrics(session_dir: Path, config) -> dict:
     interval = push_interval(truth)
     push_start = interval[0] if interval else 0.0
     after = [i for i, step in enumerate(steps) if step["time"] >= push_start]
+    before = [step for step in steps if step["time"] < push_start]
     times_after = np.array([steps[i]["time"] for i in after])
     intervals = np.diff(np.concatenate([[push_start], times_after])) if after else np.array([])
     speed = np.linalg.norm(truth["com_velocity"][:, :2], axis=1)
@@ -98,6 +103,8 @@ def session_metrics(session_dir: Path, config) -> dict:
         "steps_to_rest": len(after) if at_rest else None,
         "step_time_mean_s": float(np.mean(intervals[1:])) if intervals.size > 1 else None,
         "step_time_min_s": float(np.min(intervals[1:])) if intervals.size > 1 else None,
+        "push_after_touchdown_s": push_start - before[-1]["time"] if before else None,
+        "stance_at_push": before[-1]["side"] if before else None,
         "max_planned_step_m": None,
         "max_gait_frequency_scale": None,
         "qp_failures": summary.get("qp_failures"),

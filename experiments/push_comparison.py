@@ -19,7 +19,7 @@ from pathlib import Path
 from .campaign import run_campaign
 from .jobs import AGF_CHOICES, has_log, push_job, run_push_job, session_dir
 from .manifest import markdown_table, write_manifest
-from .pushes import DIRECTIONS, PAPER_IMPULSE, base_scenario_path
+from .pushes import PAPER_IMPULSE, base_scenario_path, unit_vector
 
 ESCALATION = 1.25
 MAX_ESCALATION = 3.0
@@ -98,7 +98,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
         name = "fig2.png" if len(agf_settings) == 1 else f"fig2-agf{agf_setting}.png"
         from .figures import push_comparison_figure
 
-        push_comparison_figure(sessions, config, DIRECTIONS["forward"], out_dir / name,
+        push_comparison_figure(sessions, config, unit_vector("forward"), out_dir / name,
                                f"Push comparison: {PAPER_IMPULSE:g} N s forward over 0.2 s, standing, AGF {agf_setting}")
         figures.setdefault("figures", []).append(name)
     if clips:
