@@ -30,6 +30,29 @@ def _int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {text})")
+    return value
+
+
+def _directions(text: str) -> tuple[str, ...]:
+    """Comma-separated push directions, names or degrees (experiments.pushes), each checked."""
+    from .pushes import direction_angle
+
+    parts = tuple(part.strip() for part in text.split(","))
+    try:
+        for part in parts:
+            direction_angle(part)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return parts
+
+
 def _shard(text: str) -> tuple[int, int]:
     try:
         index, count = (int(part) for part in text.split("/"))
@@ -55,12 +78,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     from .jobs import AGF_CHOICES
     from .pushes import DIRECTIONS
-    from .sweep import DEFAULT_IMPULSES, DEFAULT_SEEDS
+    from .sweep import AFTER_PUSH_S, DEFAULT_IMPULSES, DEFAULT_PHASES, DEFAULT_SEEDS, GAITS
 
     experiment = subparsers.add_parser("experiment", help="the paper's experiments, reproducible (sessions in a pool)")
     group = experiment.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
 
-    def common(parser, default_out: str, default_duration: float | None, push: bool = True) -> None:
+    def common(parser, default_out: str, default_duration: float | None, push: bool = True,
+               duration_default_text: str | None = None) -> None:
         parser.add_argument("--out", metavar="DIR", default=default_out, help=f"output directory (default {default_out})")
         parser.add_argument("--controllers", type=_choices_list(STRATEGIES), default=STRATEGIES, metavar="LIST",
                             help=f"comma-separated, from {', '.join(STRATEGIES)} (default: all)")
@@ -70,8 +94,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             parser.add_argument("--base", default="push", metavar="SCENARIO",
                                 help="base scenario whose push is replaced (name or path; default push)")
         parser.add_argument("--sim-duration", type=_positive_float, default=default_duration, metavar="S",
-                            help="simulated seconds per session (default: " +
-                            (f"{default_duration:g})" if default_duration else "the scenario's)"))
+                            help="simulated seconds per session (default: " + (duration_default_text or (
+                                f"{default_duration:g}" if default_duration else "the scenario's")) + ")")
         parser.add_argument("--processes", type=int, default=None, metavar="N",
                             help="sessions in parallel (default: one per core)")
         parser.add_argument("--no-clips", action="store_true", help="skip the GIF clips")
@@ -85,11 +109,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     comparison.set_defaults(func=run_comparison_command)
 
     sweep = group.add_parser("push-sweep", help="largest impulse survived per controller and direction")
-    common(sweep, "experiments-out/push-sweep", 3.5)
+    common(sweep, "experiments-out/push-sweep", None, duration_default_text=f"until {AFTER_PUSH_S:g} s after the push")
     sweep.add_argument("--impulses", type=_float_list, default=DEFAULT_IMPULSES, metavar="LIST",
                        help="N s, comma-separated (default " + ",".join(f"{j:g}" for j in DEFAULT_IMPULSES) + ")")
-    sweep.add_argument("--directions", type=_choices_list(tuple(DIRECTIONS)), default=tuple(DIRECTIONS),
-                       metavar="LIST", help=f"comma-separated, from {', '.join(DIRECTIONS)} (default: all)")
+    sweep.add_argument("--directions", type=_directions, default=tuple(DIRECTIONS), metavar="LIST",
+                       help=f"comma-separated names ({', '.join(DIRECTIONS)}) and/or angles in degrees from the "
+                            "robot's heading, counter-clockwise (0 forward, 90 left, 180 backward, 270 or -90 right), "
+                            "e.g. 0,45,90,135,180,225,270,315 (default: the four names)")
+    sweep.add_argument("--gait", choices=tuple(GAITS), default="stand",
+                       help="pushed standing (--base), walking (--walk-base) or both (default stand)")
+    sweep.add_argument("--phases", type=_positive_int, default=DEFAULT_PHASES, metavar="N",
+                       help="walking: push times spread evenly over one nominal stride (two steps of "
+                            f"gait.stance_duration) from the walking base's push (default {DEFAULT_PHASES})")
+    sweep.add_argument("--walk-base", default="default", metavar="SCENARIO",
+                       help="walking base scenario: its velocity command, and its push's start, link and point "
+                            "(name or path; default default: 0.5 m/s from 1 s, pushed from 6 s)")
     sweep.add_argument("--seeds", type=_int_list, default=DEFAULT_SEEDS, metavar="LIST",
                        help="comma-separated (default " + ",".join(map(str, DEFAULT_SEEDS)) + ")")
     sweep.add_argument("--shard", type=_shard, default=None, metavar="I/N",
@@ -128,12 +162,16 @@ def run_comparison_command(args) -> int:
 
 
 def run_sweep_command(args) -> int:
-    from .sweep import run_push_sweep
+    from .sweep import SweepSettingsError, run_push_sweep
 
     _check_processes(args)
-    summary = run_push_sweep(args.out, args.controllers, args.impulses, args.directions, args.seeds, args.agf,
-                             args.base, args.sim_duration, args.processes, args.shard, clips=not args.no_clips,
-                             config_dir=args.config, progress=None if args.quiet else sys.stderr)
+    try:
+        summary = run_push_sweep(args.out, args.controllers, args.impulses, args.directions, args.seeds, args.agf,
+                                 args.base, args.sim_duration, args.processes, args.shard, clips=not args.no_clips,
+                                 config_dir=args.config, progress=None if args.quiet else sys.stderr,
+                                 gait=args.gait, phases=args.phases, walk_base=args.walk_base)
+    except SweepSettingsError as err:
+        raise SystemExit(f"stepmpc experiment push-sweep: {err}") from None
     if "table" in summary:
         print((Path(args.out) / "table.md").read_text(), end="")
     else:

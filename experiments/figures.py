@@ -4,7 +4,9 @@
 x-y with each touchdown's sole segment (heel to toe) and midpoint; (b) torso pitch against time
 for every controller, the push shaded, a cross where one fell; (c) the planned step (swing-foot
 target minus CoM) along the push direction. `sweep_figure`: survival against impulse, one panel
-per push direction, one line per controller (and AGF setting).
+per push direction, one line per controller (and AGF setting). `survival_figure`: the largest
+impulse survived against push direction, polar, one panel per controller (and AGF setting),
+forward up and left to the left as seen from above the robot.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from stepmpc.app.plots import _pyplot, footsteps
 from stepmpc.app.summary import pitch_deg, quat_to_matrix
 
 from .metrics import push_interval
+from .pushes import DIRECTIONS
 
 COLOURS = {"lmpc": "tab:blue", "cp-unbounded": "tab:orange", "cp-bounded": "tab:green"}
 
@@ -123,5 +126,54 @@ def sweep_figure(survival: dict[str, dict[str, dict[float, float]]], directions:
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+# Line styles of the survival figure's series, by kind: standing, walking at every push time,
+# walking at one push time (thin, coloured along the stride from a colour map: there may be many).
+SURVIVAL_STYLES = {"stand": dict(color="k", lw=2.0, marker="o", ms=5),
+                   "walk": dict(color="tab:red", lw=2.0, marker="s", ms=5),
+                   "phase": dict(lw=0.9, ls="--", marker=".", ms=4)}
+
+
+def survival_figure(panels: dict[str, list[tuple[str, str, dict[float, float | None]]]], path: Path,
+                    max_impulse: float, title: str) -> Path:
+    """Polar plot of the largest impulse survived (N s, radius) against push direction (degrees
+    from the robot's heading, counter-clockwise: 0 forward, up; 90 left, to the left), one panel
+    per label: `panels[label]` is a list of series (name, kind of SURVIVAL_STYLES, {angle: N s or
+    None}); the series of kind 'phase' are coloured in their order. None (fell at the grid's
+    smallest impulse) is drawn at the centre with a cross. A line closes around when its series
+    has three directions or more."""
+    plt = _pyplot()
+    names = {int(angle): name for name, angle in DIRECTIONS.items()}
+    count = max(len(panels), 1)
+    fig, axes = plt.subplots(1, count, figsize=(4.2 * count, 4.6), subplot_kw={"projection": "polar"}, squeeze=False)
+    for ax, (label, series) in zip(axes[0], panels.items()):
+        phases = [name for name, kind, _ in series if kind == "phase"]
+        for name, kind, by_angle in series:
+            angles = sorted(by_angle)
+            radii = np.array([np.nan if by_angle[a] is None else by_angle[a] for a in angles], float)
+            theta = np.radians(angles)
+            drawn = np.nan_to_num(radii)
+            if len(angles) >= 3:
+                theta, drawn = np.append(theta, theta[0]), np.append(drawn, drawn[0])
+            style = dict(SURVIVAL_STYLES[kind])
+            if kind == "phase":
+                style["color"] = plt.cm.viridis(phases.index(name) / max(len(phases) - 1, 1))
+            ax.plot(theta, drawn, label=name, **style)
+            fell = np.isnan(radii)
+            if fell.any():
+                ax.plot(np.radians(np.array(angles)[fell]), np.zeros(fell.sum()), "x", color=style["color"], ms=8)
+        ax.set_theta_zero_location("N")  # forward up, and counter-clockwise puts left (90 deg) on the left
+        ax.set_thetagrids(range(0, 360, 45), [f"{names[angle]}\n{angle} deg" if angle in names else f"{angle} deg"
+                                               for angle in range(0, 360, 45)], fontsize=7)
+        ax.set_ylim(0.0, 1.1 * max_impulse)  # room beyond the largest impulse, so its points stay visible
+        ax.set_title(label, fontsize=9)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # "tight" takes in the legends below the panels
     plt.close(fig)
     return Path(path)
