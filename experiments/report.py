@@ -2,7 +2,8 @@
 
 Each directory holds an `experiment.json` (experiments.manifest) naming its experiment. The report
 opens with a headline table (per controller: the paper's push, the largest impulse survived per
-direction, the largest wave amplitude walked), then a section per directory: the command that
+named direction standing, the largest survived walking in every direction of the sweep at every
+push time, the largest wave amplitude walked), then a section per directory: the command that
 made it, the machine and code version, its table, figures and clips, then the AGF comparison
 (eq. (15) on against off) wherever both were run.
 
@@ -62,16 +63,31 @@ def _collect(manifests, experiment: str, key: str) -> dict:
     return merged
 
 
+def _walking_everywhere(manifests) -> dict[str, float | None]:
+    """label -> the largest impulse (N s) survived walking in every direction of its sweep at every
+    push time (None: some direction fell at the smallest impulse)."""
+    out = {}
+    for _, manifest in manifests:
+        if manifest["experiment"] == "push-sweep" and "walking" in manifest["figures"]:
+            for label, by_direction in manifest["figures"]["walking"]["largest_survived"].items():
+                values = list(by_direction.values())
+                out[label] = None if None in values else min(values)
+    return out
+
+
 def headline(manifests) -> str:
-    """The headline table: controller x (paper push, largest impulse per direction, wave amplitude)."""
+    """The headline table: controller x (paper push, largest impulse per direction standing and in
+    every direction walking, wave amplitude)."""
     outcomes = _comparison_outcomes(manifests)
     largest = _collect(manifests, "push-sweep", "largest_survived")
+    walking = _walking_everywhere(manifests)
     amplitude = _collect(manifests, "wavefield", "largest_amplitude_m")
-    labels = list(dict.fromkeys([*outcomes, *largest, *amplitude]))
+    labels = list(dict.fromkeys([*outcomes, *largest, *walking, *amplitude]))
     headers = ["controller", f"paper push ({PAPER_IMPULSE:g} N s forward)",
-               *[f"largest {d} [N s]" for d in DIRECTIONS], "largest wave amplitude [m]"]
-    rows = [[label, outcomes.get(label), *[largest.get(label, {}).get(d) for d in DIRECTIONS], amplitude.get(label)]
-            for label in labels]
+               *[f"largest {d} [N s]" for d in DIRECTIONS], "largest walking, every direction [N s]",
+               "largest wave amplitude [m]"]
+    rows = [[label, outcomes.get(label), *[largest.get(label, {}).get(d) for d in DIRECTIONS], walking.get(label),
+             amplitude.get(label)] for label in labels]
     return markdown_table(headers, rows)
 
 

@@ -153,4 +153,4 @@ def test_report_shows_the_sweep_grid_and_embeds_the_survival_figure(synthetic_sw
     assert "walking at 0.5 m/s" in text and "Walking, per push time" in text
     assert "![survival.png](sweep/survival.png)" in text
     headline = text.split("## Headline")[1].split("## ")[0]
-    assert "| lmpc AGF on | - | 20.00 | - | 10.00 | 10.00 | - |" in headline
+    assert "| lmpc AGF on | - | 20.00 | - | 10.00 | 10.00 | 10.00 | - |" in headline  # walking: 10 N s at 45 deg
