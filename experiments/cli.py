@@ -115,7 +115,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sweep.add_argument("--directions", type=_directions, default=tuple(DIRECTIONS), metavar="LIST",
                        help=f"comma-separated names ({', '.join(DIRECTIONS)}) and/or angles in degrees from the "
                             "robot's heading, counter-clockwise (0 forward, 90 left, 180 backward, 270 or -90 right), "
-                            "e.g. 0,45,90,135,180,225,270,315 (default: the four names)")
+                            "e.g. 0,45,90,135,180,225,270,315 (default: the four names); a list that starts with a "
+                            "negative angle needs '=': --directions=-90,45")
     sweep.add_argument("--gait", choices=tuple(GAITS), default="stand",
                        help="pushed standing (--base), walking (--walk-base) or both (default stand)")
     sweep.add_argument("--phases", type=_positive_int, default=DEFAULT_PHASES, metavar="N",
