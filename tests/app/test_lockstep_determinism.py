@@ -42,15 +42,30 @@ def session_logs(tmp_path_factory):
                 process.terminate()
                 process.join()
         assert summary["survived"] and summary["deadline_misses"] == 0, summary
-        logs.append((out / "emulator.npz").read_bytes())
+        logs.append(out / "emulator.npz")
     return logs
 
 
+def first_difference(path_a, path_b) -> str:
+    """The first log member (and row) where two session logs differ, for the failure message."""
+    with np.load(path_a) as a, np.load(path_b) as b:
+        for name in a.files:
+            x, y = a[name], b[name]
+            if x.shape != y.shape:
+                return f"{name}: {x.shape} rows against {y.shape}"
+            if not np.array_equal(x, y):
+                rows = np.flatnonzero(np.any((x != y).reshape(len(x), -1), axis=1)) if x.ndim else []
+                return f"{name}: first at row {rows[0] if len(rows) else '-'}"
+    return "members equal, bytes differ"
+
+
 def test_sessions_give_byte_identical_logs(session_logs):
-    assert all(log == session_logs[0] for log in session_logs[1:])
+    first = session_logs[0].read_bytes()
+    for other in session_logs[1:]:
+        assert other.read_bytes() == first, first_difference(session_logs[0], other)
 
 
-def test_session_commands_equal_the_in_process_node(session_logs, tmp_path):
+def test_session_commands_equal_the_in_process_node(session_logs):
     config = load_config()
     hardware = InProcessHardware(Emulator(config, SCENARIO), SECONDS)
     sent = []
@@ -61,9 +76,7 @@ def test_session_commands_equal_the_in_process_node(session_logs, tmp_path):
         node.run()
     finally:
         node.close()
-    path = tmp_path / "session.npz"
-    path.write_bytes(session_logs[0])
-    with np.load(path) as log:
+    with np.load(session_logs[0]) as log:
         session_tau = log["command/tau_ff"]
     assert session_tau.shape == (len(sent), len(config.robot.actuated_joint_names))
     assert np.array_equal(session_tau, np.array(sent))
