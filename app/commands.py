@@ -81,6 +81,8 @@ def _jsonable(obj):
 
 
 def run_model(args) -> int:
+    from stepmpc.model import RobotModel
+
     robot = load_config(args.config).robot
     result = compare_engines(robot)
     if args.json:
@@ -98,6 +100,8 @@ def run_model(args) -> int:
         row(f"nominal-stance CoM {axis} [m]", pin["com"][i], pb["com"][i])
     print(f"  base height in the nominal stance: {result['base_height']:.4f} m "
           f"(CoM height {pin['com'][2]:.4f} m)")
+    print(f"  widest sideways step (a straight leg at the nominal base height, sole to sole): "
+          f"{RobotModel(robot).lateral_reach:.3f} m")
     print("  composite inertia about the CoM, world axes [kg m^2]:")
     for i in range(3):
         a = " ".join(f"{v:9.5f}" for v in pin["inertia"][i])

@@ -244,3 +244,28 @@ class RobotModel:
         """Per actuated joint: name, lower/upper (rad), velocity (rad/s), effort (N m), rotor inertia."""
         return [dict(name=j.name, lower=j.lower, upper=j.upper, velocity=j.velocity_limit, effort=j.effort_limit,
                      rotor_inertia=j.rotor_inertia) for j in self.robot.actuated_joints]
+
+    @cached_property
+    def lateral_reach(self) -> float:
+        """The widest step this robot's legs reach sideways, m: left sole minus right sole along
+        y with the right foot in the nominal stance and the left leg straight (every leg joint at
+        zero but the hip roll about x, raised until the sole reaches the ground), the base at its
+        nominal height. A stride bound beyond it asks for a step the legs cannot take; one close
+        to it, for a straight, singular leg."""
+        q = self.nominal_configuration.copy()
+        chain = [self.model.names[j] for j in self.model.supports[self.model.frames[self.feet["left"].sole].parentJoint]]
+        joints = {j.name: j for j in self.robot.actuated_joints}
+        leg = [joints[name] for name in chain if name in joints]
+        roll = next(j for j in leg if j.axis is not None and abs(j.axis[0]) > 0.99)
+        for joint in leg:
+            q[self.model.joints[self.model.getJointId(joint.name)].idx_q] = 0.0
+        index = self.model.joints[self.model.getJointId(roll.name)].idx_q
+        # About +x a positive angle swings the left foot outward (+y); about -x a negative one.
+        last = roll.upper if roll.axis[0] > 0 else roll.lower
+        right = self.foot_placement(q, "right").translation[1]
+        for angle in np.linspace(0.0, last, 1001):
+            q[index] = angle
+            sole = self.foot_placement(q, "left").translation
+            if sole[2] >= 0.0:
+                return float(sole[1] - right)
+        raise RuntimeError(f"the straight left leg does not reach the ground within {roll.name}'s limits")

@@ -139,6 +139,8 @@ class GaitSupervisor:
             (t0, p0), _, (t1, p1) = self._touchdowns
             mean = heading_matrix(tick.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
             error = np.array([command.forward, command.lateral]) - mean
+            if np.abs(error).max() > self.cfg.velocity_trim_error_max:
+                return  # a disturbance (a push), not the model error the trim is for
             limit = self.cfg.velocity_trim_max
             self.velocity_trim = np.clip(self.velocity_trim + self.cfg.velocity_trim_gain * error, -limit, limit)
 

@@ -61,6 +61,8 @@ class GaitConfig:
     velocity_trim_gain: float = field(metadata=check(ge=0.0, le=1.0,
                                                      doc="per step, share of the velocity error added to the stride command"))
     velocity_trim_max: float = field(metadata=check(ge=0.0, le=1.0, unit="m/s"))
+    velocity_trim_error_max: float = field(metadata=check(gt=0.0, unit="m/s",
+                                                          doc="a stride further off its command is not integrated"))
     lmpc_period: float = field(metadata=check(gt=0.0, le=0.1, unit="s", doc="LMPC re-plan period"))
     stride_limit: StrideLimit
     adaptive_frequency: AdaptiveFrequency

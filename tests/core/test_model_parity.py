@@ -94,3 +94,12 @@ def test_model_command_reports_agreement(capsys):
     assert main(["model"]) == 0
     out = capsys.readouterr().out
     assert "engines agree" in out and "left_ankle_pitch" in out
+
+
+def test_the_stride_bounds_are_within_the_legs_reach(config, robot_model):
+    """The lateral stride bounds (the capture-point policy's and the LMPC's eq. (10)) ask for no
+    step wider than a straight leg reaches at the nominal base height, from this robot's model."""
+    reach = robot_model.lateral_reach
+    assert 0.3 < reach < 1.0  # a leg's length, sideways
+    assert config.gait.stride_limit.lateral_max <= reach
+    assert config.lmpc.delta_c_max[1] <= reach

@@ -123,3 +123,35 @@ def test_lmpc_recovers_from_the_papers_push_after_walking_to_a_stop(config):
     # after the standing push without the walk): noted, not yet explained.
     assert result.com[:, 2].max() < 0.72
     assert result.controller.gait.mode == "stand"
+
+
+def pushed(scenario: str, start: float, impulse: float, angle_deg: float):
+    """`scenario` with its push replaced: `impulse` N s over 0.2 s at `start` s, horizontal,
+    `angle_deg` from +x (90: toward +y, left)."""
+    base = load_scenario(scenario)
+    force = impulse / 0.2
+    angle = np.radians(angle_deg)
+    push = dataclasses.replace(base.pushes[0], start=start, duration=0.2,
+                               force=(force * np.cos(angle), force * np.sin(angle), 0.0))
+    return dataclasses.replace(base, pushes=(push,), duration=start + 3.0)
+
+
+@pytest.mark.parametrize("angle_deg", [90.0, -90.0], ids=["left", "right"])
+def test_lmpc_recovers_from_a_20_Ns_sideways_push_standing(config, angle_deg):
+    # A sideways capture-point step must land within the legs' reach: the reactive step is timed
+    # for it (runtime/supervisor.py); at a fixed 0.2 s step every controller fell at 14 N s.
+    result = run(config, pushed("push", 1.0, 20.0, angle_deg), 3.2, strategy="lmpc")
+    assert result.fall is None, result.fall
+    assert not result.stats.disarmed_unhealthy
+    assert abs(result.base[:, 1]).max() > 0.2  # pushed beyond its feet
+    assert result.controller.gait.mode == "stand"  # and standing again within 2 s of the push's end
+    assert np.linalg.norm(result.mean_velocity(3.0, 3.2)) < 0.05
+
+
+def test_lmpc_survives_the_papers_push_while_walking(config):
+    # 28 N s forward at the top of the torso, walking at 0.5 m/s (the default scenario's command).
+    result = run(config, pushed("default", 6.15, 28.0, 0.0), 9.0, strategy="lmpc")
+    assert result.fall is None, result.fall
+    assert not result.stats.disarmed_unhealthy
+    velocity = result.mean_velocity(8.2, 9.0)
+    assert abs(velocity[0] - 0.5) < 0.15, velocity  # back to the commanded velocity within 2 s
