@@ -29,13 +29,17 @@ def node_on(config, hardware, **kwargs) -> RuntimeNode:
     return RuntimeNode(config, "cp-bounded", hardware, **kwargs)
 
 
-def test_arms_on_its_first_packet_and_answers_every_packet(config):
-    hardware = InProcessHardware(Emulator(config, "stand"), 0.5)
-    node = node_on(config, hardware)
+def run_to_end(node: RuntimeNode):
+    """Run the node until its hardware stops; close it; its statistics."""
     try:
-        stats = node.run()
+        return node.run()
     finally:
         node.close()
+
+
+def test_arms_on_its_first_packet_and_answers_every_packet(config):
+    hardware = InProcessHardware(Emulator(config, "stand"), 0.5)
+    stats = run_to_end(node_on(config, hardware))
     assert hardware.arm_requests == [(0, ArmAction.ARM)]
     assert stats.answered == 250 and stats.rearms == 0 and not stats.disarmed_unhealthy
     assert hardware.emulator.drive_mode == DriveMode.ARMED and hardware.emulator.watchdog_trips == 0
@@ -44,11 +48,7 @@ def test_arms_on_its_first_packet_and_answers_every_packet(config):
 def test_rearms_after_a_watchdog_trip(config):
     silence_ticks = 2 * int(round(config.hardware.watchdog_timeout * config.hardware.tick_rate))
     hardware = LossyHardware(Emulator(config, "stand"), 1.0, 100, 100 + silence_ticks)
-    node = node_on(config, hardware)
-    try:
-        stats = node.run()
-    finally:
-        node.close()
+    stats = run_to_end(node_on(config, hardware))
     assert hardware.emulator.watchdog_trips == 1
     assert stats.rearms == 1 and [a for _, a in hardware.arm_requests] == [ArmAction.ARM, ArmAction.ARM]
     assert hardware.arm_requests[1][0] > 100  # after the trip
@@ -67,10 +67,7 @@ def test_disarms_after_a_run_of_tsc_failures(config):
         return dataclasses.replace(result, ok=False) if len(ticks) > 100 else result
 
     node.controller.tsc.solve = failing_from_tick_100
-    try:
-        stats = node.run()
-    finally:
-        node.close()
+    stats = run_to_end(node)
     assert stats.disarmed_unhealthy
     assert stats.answered == 100 + 19  # the 20th failure in a row is not answered
     assert hardware.arm_requests[-1][1] == ArmAction.DISARM
@@ -91,10 +88,7 @@ def test_disarms_at_once_on_a_non_finite_command(config):
         return result
 
     node.controller.tsc.solve = nan_torque_at_tick_50
-    try:
-        stats = node.run()
-    finally:
-        node.close()
+    stats = run_to_end(node)
     assert stats.disarmed_unhealthy and stats.answered == 49
     assert hardware.arm_requests[-1][1] == ArmAction.DISARM
 
@@ -108,10 +102,6 @@ def test_a_refused_packet_is_counted_and_the_previous_command_held(config):
             return packet
 
     hardware = CorruptHardware(Emulator(config, "stand"), 0.2)
-    node = node_on(config, hardware)
-    try:
-        stats = node.run()
-    finally:
-        node.close()
+    stats = run_to_end(node_on(config, hardware))
     assert stats.rejected_packets == 1 and not stats.disarmed_unhealthy
     assert hardware.emulator.fall is None
