@@ -136,7 +136,10 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     sim_args += ["--gui"] * gui + ["--realtime"] * realtime + ["--oracle"] * oracle
     if duration is not None:
         sim_args += ["--duration", str(duration)]
-    runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz")]
+    # The runtime follows the scenario's velocity schedule on its packets' clock: the command key's
+    # messages are not ordered with the packets, and a lockstep run must not depend on them.
+    runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz"),
+                    "--scenario", scenario]
     if controller == "lmpc":  # the runtime loads the library and never builds it: build it now if stale
         runtime_args += ["--lmpc-library", str(shared_library("native"))]
     runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick

@@ -7,10 +7,11 @@ the same process, lockstep, for tests and benchmarks). Both keep the same contra
 - `next_packet(timeout)` returns the newest sensor packet newer than the last one returned
   (older ones that queued up are skipped and counted in `skipped_packets`); TimeoutError when
   none comes within `timeout` s: the hardware stopped.
-- `velocity_command()` is the walking command in force for that packet: the newest one whose seq
-  (the hardware tick it holds from; 0 from an operator's tool: at once) is not after the packet's.
-  It is bound to the packet, never to when a message happened to arrive, so a lockstep run is a
-  function of its packets. None before any command arrived.
+- `velocity_command()` is the walking command in force for that packet: the newest one received
+  whose seq (the hardware tick it holds from; 0 from an operator's tool: at once) is not after
+  the packet's; None before any command arrived. In-process it is bound to the packet exactly;
+  over Zenoh a command can arrive a packet late (no order across keys), so a deterministic run
+  gives the node a schedule on the packets' clock (`RuntimeNode(velocity=...)`).
 - `send(command)` answers the last packet; `arm(action)` arms, re-arms after a watchdog trip, or
   disarms (ArmAction.DISARM: the watchdog then damps the joints).
 - `rejected_messages` counts messages refused before they reached the controller.

@@ -128,11 +128,12 @@ class HardwareClient:
     `tools=True` also subscribes to the status, the oracle state and the ground truth (tools and
     tests only, never a controller: read them with `get`).
 
-    The sensor packets and the velocity commands land in one queue in the order they arrived.
-    Zenoh delivers the messages of one session over one link in the order they were put, and the
-    hardware puts a tick's velocity command before its packet; so when packet n is taken from the
-    queue every velocity command for ticks up to n is already out of it, and the command in force
-    for packet n does not depend on thread timing."""
+    The sensor packets and the velocity commands land in one queue in the order they arrived, and
+    packet n gets the newest command with seq <= n taken from the queue before it. Zenoh keeps the
+    order of one key's messages but not across keys: under load a command put just before packet
+    n has been seen to arrive after it (one tick late). A run that must be a function of its
+    packets (lockstep) takes its commands from a schedule on the packets' clock instead
+    (`stepmpc runtime --scenario`; `stepmpc session` does)."""
 
     def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False):
         import queue

@@ -20,11 +20,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     runtime.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
                          help="Zenoh endpoint of the hardware, e.g. tcp/127.0.0.1:7447 (default: [link] connect)")
     runtime.add_argument("--forward", type=float, default=None, metavar="M_PER_S",
-                         help="fixed forward velocity command, m/s (default: the scenario's command key)")
+                         help="fixed forward velocity command, m/s (default: the command key)")
     runtime.add_argument("--lateral", type=float, default=0.0, metavar="M_PER_S",
                          help="with --forward: lateral velocity, m/s, positive left")
     runtime.add_argument("--yaw-rate", type=float, default=0.0, metavar="RAD_PER_S",
                          help="with --forward: yaw rate, rad/s, positive counter-clockwise")
+    runtime.add_argument("--scenario", metavar="NAME", default=None,
+                         help="follow this scenario's velocity schedule at each packet's hardware time (name "
+                         "or path; deterministic in lockstep; default: the command key)")
     runtime.add_argument("--log", metavar="PATH", default=None, help="runtime log (.npz; default: none)")
     runtime.add_argument("--lmpc-thread", action="store_true",
                          help="solve the LMPC on a worker thread beside the tick, as on the robot (for realtime "
@@ -48,13 +51,22 @@ def fixed_velocity(args) -> VelocityCommand | None:
 
 
 def run_runtime(args) -> int:
-    from .node import serve
+    from stepmpc.config.scenario import load_scenario
+
+    from .node import constant_velocity, scenario_velocity, serve
 
     config = load_config(args.config)
-    velocity = fixed_velocity(args)
+    fixed = fixed_velocity(args)
+    if fixed is not None and args.scenario is not None:
+        raise ConfigError("command line", "--scenario", "give either --forward or --scenario")
+    if fixed is not None:
+        velocity, source = constant_velocity(fixed), str(fixed)
+    elif args.scenario is not None:
+        velocity, source = scenario_velocity(load_scenario(args.scenario, args.config)), f"scenario {args.scenario}"
+    else:
+        velocity, source = None, "the command key"
     pin_to_cpu(args.cpu)
-    print(f"stepmpc runtime: controller {args.controller}, velocity "
-          f"{'from the command key' if velocity is None else velocity}", flush=True)
+    print(f"stepmpc runtime: controller {args.controller}, velocity from {source}", flush=True)
     stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)

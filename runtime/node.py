@@ -1,8 +1,9 @@
 """The controller process on the Zenoh link (`stepmpc runtime`).
 
 It sees the robot only through a `stepmpc.hardware.Hardware`: sensor packets in, joint commands
-and arm requests out, the velocity command bound to each packet (or a fixed one from the command
-line). `serve` runs it on the Zenoh link (`stepmpc.link.HardwareClient`); tests and benchmarks run
+and arm requests out, the walking command as a function of each packet's hardware time (a fixed
+one, or a scenario's schedule: `scenario_velocity`; deterministic) or else the hardware's, bound
+to each packet. `serve` runs it on the Zenoh link (`stepmpc.link.HardwareClient`); tests and benchmarks run
 the same node on the emulator in-process (`stepmpc.sim.inprocess.InProcessHardware`). It never
 imports the emulator or PyBullet: against the real robot it runs unchanged.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 import signal
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -47,16 +49,18 @@ class RuntimeStats:
 
 
 class RuntimeNode:
-    """The controller behind a `Hardware`. `velocity` fixes the command (else: the hardware's,
+    """The controller behind a `Hardware`. `velocity(hw_time)` gives the walking command at each
+    packet's hardware time, s (None: the hardware's; see `stepmpc.hardware`),
     bound to each packet); `lmpc_thread`, `lmpc_library` as `Controller`'s."""
 
-    def __init__(self, config, strategy: str, hardware: Hardware, velocity: VelocityCommand | None = None,
+    def __init__(self, config, strategy: str, hardware: Hardware,
+                 velocity: Callable[[float], VelocityCommand] | None = None,
                  idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
                  lmpc_library=None):
         self.config = config
         self.controller = Controller(config, strategy, lmpc_thread, lmpc_library)
         self.hardware = hardware
-        self.fixed_velocity = velocity
+        self.velocity_schedule = velocity
         self.idle_timeout = idle_timeout
         self.max_consecutive_failures = max_consecutive_failures
         self.stats = RuntimeStats()
@@ -66,9 +70,9 @@ class RuntimeNode:
     def request_stop(self, *_args) -> None:
         self._stop = True
 
-    def _velocity(self) -> VelocityCommand:
-        if self.fixed_velocity is not None:
-            return self.fixed_velocity
+    def _velocity(self, packet) -> VelocityCommand:
+        if self.velocity_schedule is not None:
+            return self.velocity_schedule(packet.hw_time)
         return self.hardware.velocity_command() or VelocityCommand()
 
     def _unhealthy(self, tsc_failed: bool, command) -> str | None:
@@ -98,7 +102,7 @@ class RuntimeNode:
                 armed_once = True
             failures_before = self.controller.counters.qp_failures
             start = time.perf_counter_ns()
-            command = self.controller.step(packet, self._velocity())
+            command = self.controller.step(packet, self._velocity(packet))
             self.stats.tick_us.append((time.perf_counter_ns() - start) * 1e-3)
             tsc_failed = self.controller.counters.qp_failures > failures_before
             reason = self._unhealthy(tsc_failed, command)
@@ -199,8 +203,9 @@ def terrain_arrays(history) -> dict[str, np.ndarray]:
 
 def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False,
           lmpc_library=None) -> RuntimeStats:
-    """Run a RuntimeNode until the hardware stops or SIGINT/SIGTERM; write its log to `log_path`;
-    `lmpc_thread`: the LMPC on a worker thread; `lmpc_library`: its shared library (see `Controller`)."""
+    """Run a RuntimeNode on the Zenoh link until the hardware stops or SIGINT/SIGTERM; write its
+    log to `log_path`; `velocity(hw_time)` as RuntimeNode's; `lmpc_thread`: the LMPC on a worker
+    thread; `lmpc_library`: its shared library (see `Controller`)."""
     from stepmpc.link import HardwareClient
 
     client = HardwareClient(config.hardware.link, connect)
@@ -219,3 +224,19 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         node.close()
+
+
+def constant_velocity(command: VelocityCommand) -> Callable[[float], VelocityCommand]:
+    """The same walking command at every packet."""
+    return lambda hw_time: command
+
+
+def scenario_velocity(scenario) -> Callable[[float], VelocityCommand]:
+    """A scenario's piecewise-constant walking commands (`Scenario.velocity_at`) as a function of
+    the hardware time, s: what the emulator publishes on the command key, computed here from the
+    packet's own clock, so that a lockstep run does not depend on when that message arrives
+    (Zenoh does not order messages across keys)."""
+    def at(hw_time: float) -> VelocityCommand:
+        step = scenario.velocity_at(hw_time)
+        return VelocityCommand(forward=step.forward, lateral=step.lateral, yaw_rate=step.yaw_rate)
+    return at

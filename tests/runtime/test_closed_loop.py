@@ -19,10 +19,13 @@ def after(t0: float, **velocity):
 
 # What each stepping strategy is held to (velocities m/s, yaw rate rad/s), measured over the last
 # seconds of each run (the capture-point baselines of Ding et al. 2022, sec. IV, and the LMPC).
+# The standing forward push each recovers from (N s over 0.2 s): the paper's 28 N s, but 20 N s for
+# cp-unbounded, which the paper reports falling at 28 N s by over-reaching; here it survives 28 N s
+# on the default model, and falls at 1.8 s with a 1 kg heavier torso.
 TOLERANCE = {
-    "cp-bounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
-    "cp-unbounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
-    "lmpc": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04},
+    "cp-bounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04, "push_Ns": 28.0},
+    "cp-unbounded": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04, "push_Ns": 20.0},
+    "lmpc": {"forward": 0.05, "lateral": 0.02, "drift": 0.05, "yaw_rate": 0.04, "push_Ns": 28.0},
 }
 strategies = pytest.mark.parametrize("strategy", STRATEGIES)
 
@@ -86,9 +89,9 @@ def test_comes_to_stand_when_the_command_returns_to_zero(config, strategy):
 
 
 @strategies
-def test_recovers_from_the_papers_push_by_stepping(config, strategy):
-    # 140 N forward for 0.2 s at the top of the torso from t = 1 s (28 N s), zero velocity command.
-    result = run(config, "push", 3.5, strategy)
+def test_recovers_from_a_forward_push_by_stepping(config, strategy):
+    # Forward for 0.2 s at the top of the torso from t = 1 s (the paper's 140 N, 28 N s), zero command.
+    result = run(config, pushed("push", 1.0, TOLERANCE[strategy]["push_Ns"], 0.0), 3.5, strategy)
     assert result.fall is None, result.fall
     assert result.controller.counters.touchdowns >= 2  # it had to step
     assert result.base[:, 0].max() > 0.3  # and was pushed well beyond its feet

@@ -16,7 +16,7 @@ from stepmpc.config import load_config
 from stepmpc.link import HardwareClient, free_tcp_endpoint
 from stepmpc.messages import JointCommand
 
-STAND_KP = 600.0  # N m / rad, every joint
+STAND_KP = 1000.0  # N m / rad, every joint (600 let a 1 kg heavier torso sag into a fall)
 STAND_KD = 10.0  # N m s / rad
 
 
