@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from stepmpc.config import Config
 
 from . import pipeline
-from .formulation import OSQP_INFINITY, QpFunctions
+from .formulation import QpFunctions
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,8 @@ SHARED_LIBRARY = "libstepmpc_lmpc.so"
 
 
 class LibraryNotBuilt(RuntimeError):
-    """No library built from the current generated tree; the message names the command to run."""
+    """No usable LMPC library: none built from the current generated tree (the message names the
+    command to run), or one that does not load."""
 
 
 def generated_dir(source: Path | None = None) -> Path:

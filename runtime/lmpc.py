@@ -23,7 +23,7 @@ import numpy as np
 
 from stepmpc.lmpc_abi import (N_INPUT, N_STATE, LmpcParameters, LmpcSolution, LmpcStatus, check_parameter_ranges,
                               parameter_blocks, size)
-from stepmpc.lmpc_library import current_library
+from stepmpc.lmpc_library import LibraryNotBuilt, current_library
 
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -36,7 +36,10 @@ class LmpcSolver:
 
     def __init__(self, library_path: Path | None = None):
         self.library_path = Path(library_path) if library_path is not None else current_library()
-        lib = ctypes.CDLL(str(self.library_path))
+        try:
+            lib = ctypes.CDLL(str(self.library_path))
+        except OSError as err:
+            raise LibraryNotBuilt(f"cannot load the LMPC library {self.library_path}: {err}") from None
         lib.stepmpc_lmpc_dimension.restype = ctypes.c_int
         lib.stepmpc_lmpc_workspace_size.restype = ctypes.c_ulong
         lib.stepmpc_lmpc_offset.restype = ctypes.c_long

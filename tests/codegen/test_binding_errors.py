@@ -31,3 +31,11 @@ def test_bad_vector(solver, vectors):
     p[20] = np.nan
     with pytest.raises(ValueError, match="u_t"):
         solver.solve_vector(p)
+
+
+def test_a_library_that_does_not_load_is_named(tmp_path):
+    from stepmpc.lmpc_library import LibraryNotBuilt
+    from stepmpc.runtime.lmpc import LmpcSolver
+
+    with pytest.raises(LibraryNotBuilt, match="cannot load the LMPC library .*missing.so"):
+        LmpcSolver(tmp_path / "missing.so")
