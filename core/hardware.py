@@ -19,7 +19,7 @@ the same process, lockstep, for tests and benchmarks). Both keep the same contra
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Callable, Protocol
 
 from .messages import ArmAction, JointCommand, SensorPacket, VelocityCommand
 
@@ -56,3 +56,14 @@ class VelocityBinding:
             self.in_force = due[-1]
             self._waiting = [c for c in self._waiting if c.seq > seq]
         return self.in_force
+
+
+def scenario_velocity(scenario) -> Callable[[float], VelocityCommand]:
+    """A scenario's piecewise-constant walking commands (`Scenario.velocity_at`) as a function of
+    the hardware time, s (seq 0): what the emulator publishes on the command key, and what a
+    runtime computes from its packets' own clock so that a lockstep run does not depend on when
+    that message arrives (Zenoh does not order messages across keys)."""
+    def at(hw_time: float) -> VelocityCommand:
+        step = scenario.velocity_at(hw_time)
+        return VelocityCommand(forward=step.forward, lateral=step.lateral, yaw_rate=step.yaw_rate)
+    return at

@@ -52,8 +52,9 @@ def fixed_velocity(args) -> VelocityCommand | None:
 
 def run_runtime(args) -> int:
     from stepmpc.config.scenario import load_scenario
+    from stepmpc.hardware import scenario_velocity
 
-    from .node import constant_velocity, scenario_velocity, serve
+    from .node import constant_velocity, serve
 
     config = load_config(args.config)
     fixed = fixed_velocity(args)

@@ -2,7 +2,7 @@
 
 It sees the robot only through a `stepmpc.hardware.Hardware`: sensor packets in, joint commands
 and arm requests out, the walking command as a function of each packet's hardware time (a fixed
-one, or a scenario's schedule: `scenario_velocity`; deterministic) or else the hardware's, bound
+one, or a scenario's schedule: `stepmpc.hardware.scenario_velocity`; deterministic) or else the hardware's, bound
 to each packet. `serve` runs it on the Zenoh link (`stepmpc.link.HardwareClient`); tests and benchmarks run
 the same node on the emulator in-process (`stepmpc.sim.inprocess.InProcessHardware`). It never
 imports the emulator or PyBullet: against the real robot it runs unchanged.
@@ -50,8 +50,8 @@ class RuntimeStats:
 
 class RuntimeNode:
     """The controller behind a `Hardware`. `velocity(hw_time)` gives the walking command at each
-    packet's hardware time, s (None: the hardware's; see `stepmpc.hardware`),
-    bound to each packet); `lmpc_thread`, `lmpc_library` as `Controller`'s."""
+    packet's hardware time, s (None: the hardware's, bound to each packet; see
+    `stepmpc.hardware`); `lmpc_thread`, `lmpc_library` as `Controller`'s."""
 
     def __init__(self, config, strategy: str, hardware: Hardware,
                  velocity: Callable[[float], VelocityCommand] | None = None,
@@ -131,7 +131,7 @@ class RuntimeNode:
                "step_target": np.full(3, np.nan) if target is None else target,
                "stance_side": -1 if stance is None else SIDES.index(stance),
                "sole": [state.sole[side] for side in SIDES], "yaw_ref": controller.yaw_ref,
-               "tsc_failed": tsc_failed, "tsc_status": last_tsc_status(controller.tsc)}
+               "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status}
         for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
 
@@ -156,7 +156,7 @@ class RuntimeNode:
         world, NaN when none, kept from the last walking tick while standing; stance_side: the
         gait's stance foot, 0 left, 1 right, -1 standing; sole: the estimated sole points, left
         and right, m world; yaw_ref: the heading reference, rad from world x; tsc_failed: the TSC
-        QP failed this tick; tsc_status: its OSQP status code, `last_tsc_status`), timing/*
+        QP failed this tick; tsc_status: its OSQP status code, `TaskSpaceController.last_status`), timing/*
         compute samples in microseconds, terrain/* one row per terrain plane estimate
         (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
         disarm_reason and disarm_time (s), the terrain estimates rejected as too steep)."""
@@ -176,15 +176,6 @@ class RuntimeNode:
         """Stop the controller's threads and close the hardware."""
         self.controller.close()
         self.hardware.close()
-
-
-def last_tsc_status(tsc) -> int:
-    """OSQP's status code of the TSC's last solve (`osqp.SolverStatus`: 1 solved, 2 solved
-    inaccurately, 3 primal infeasible, 7 iteration limit, ...), 0 before the first solve. The
-    controller keeps no `TscResult`, so this reads the solver's info where `tsc.solve` reads it
-    (OSQP's extension object, pinned by tests/runtime/test_tsc_osqp.py)."""
-    solver = getattr(tsc._solver, "_solver", None)
-    return int(solver.info.status_val) if solver is not None else 0
 
 
 def terrain_arrays(history) -> dict[str, np.ndarray]:
@@ -229,14 +220,3 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
 def constant_velocity(command: VelocityCommand) -> Callable[[float], VelocityCommand]:
     """The same walking command at every packet."""
     return lambda hw_time: command
-
-
-def scenario_velocity(scenario) -> Callable[[float], VelocityCommand]:
-    """A scenario's piecewise-constant walking commands (`Scenario.velocity_at`) as a function of
-    the hardware time, s: what the emulator publishes on the command key, computed here from the
-    packet's own clock, so that a lockstep run does not depend on when that message arrives
-    (Zenoh does not order messages across keys)."""
-    def at(hw_time: float) -> VelocityCommand:
-        step = scenario.velocity_at(hw_time)
-        return VelocityCommand(forward=step.forward, lateral=step.lateral, yaw_rate=step.yaw_rate)
-    return at

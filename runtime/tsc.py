@@ -324,6 +324,12 @@ class TaskSpaceController:
                 lin[self.cols_wrench[side]] -= self._wrench_weights * ref.wrench[side]
         return p, lin
 
+    @property
+    def last_status(self) -> int:
+        """OSQP's status code of the last solve (`osqp.SolverStatus`: 1 solved, 2 solved
+        inaccurately, 3 primal infeasible, 7 iteration limit, ...), 0 before the first."""
+        return 0 if self._solver is None else int(self._solver._solver.info.status_val)
+
     def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
         """Solve the QP for state (q, v) (Pinocchio convention) and the reference; the torques
         are tau = H_a qdd + C_a - J_c,a^T w (the actuated rows of eq. (14)), N m."""

@@ -17,6 +17,7 @@ ended at k. Units SI; world frame x forward, y left, z up; joint vectors in
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -25,6 +26,7 @@ import pybullet
 
 from stepmpc.config import Config, ConfigError
 from stepmpc.config.scenario import Scenario, load_scenario
+from stepmpc.hardware import scenario_velocity
 from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState, SensorPacket,
                               VelocityCommand)
 from stepmpc.model import GRAVITY, SIDES, RobotModel
@@ -88,6 +90,7 @@ class Emulator:
         self.robot = config.robot
         self.hw = config.hardware
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self._velocity_schedule = scenario_velocity(self.scenario)
         self.seed = seed
         links = {link.name for link in self.robot.links}
         for i, push in enumerate(self.scenario.pushes):
@@ -354,9 +357,9 @@ class Emulator:
                            base_angular_velocity=gt.base_angular_velocity + rng.normal(0.0, o.angular_velocity_std, 3))
 
     def velocity_command(self) -> VelocityCommand:
-        """The scenario's velocity command for the controller at the current time."""
-        step = self.scenario.velocity_at(self.time)
-        return VelocityCommand(seq=self.seq, forward=step.forward, lateral=step.lateral, yaw_rate=step.yaw_rate)
+        """The scenario's velocity command for the controller at the current time, holding from
+        the current tick (its seq)."""
+        return dataclasses.replace(self._velocity_schedule(self.time), seq=self.seq)
 
     # ----------------------------------------------------------------- ground truth
     def ground_truth(self) -> GroundTruth:

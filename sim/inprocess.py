@@ -11,6 +11,7 @@ n + latency_ticks; packet n + 1 comes out after tick n's physics. The run ends, 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 from stepmpc.hardware import VelocityBinding
@@ -53,8 +54,7 @@ class InProcessHardware:
             if em.fallen or em.seq >= self.n_ticks:
                 raise TimeoutError("the emulated robot stopped (scenario over or fallen)")
         command = em.velocity_command() if self._velocity is None else self._velocity(em.time)
-        self._binding.offer(VelocityCommand(seq=em.seq, forward=command.forward, lateral=command.lateral,
-                                            yaw_rate=command.yaw_rate))
+        self._binding.offer(dataclasses.replace(command, seq=em.seq))
         self._binding.bind(self._packet.seq)
         return self._packet
 
