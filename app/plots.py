@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.model import yaw_of
-from .summary import pitch_deg, push_events, quat_to_matrix, scenario_terrain, swings
+
+from .summary import heading_velocity, pitch_deg, push_events, quat_to_matrix, scenario_terrain, swings, to_heading
 
 RECOVERY_BEFORE_S = 0.5  # s of recovery.png before the push
 RECOVERY_AFTER_S = 2.5  # s of recovery.png after the push's end
@@ -68,20 +69,6 @@ def footsteps(truth: dict[str, np.ndarray], config) -> list[dict]:
     return steps
 
 
-def _heading_velocity(truth: dict[str, np.ndarray], window_s: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
-    """CoM forward velocity in the heading frame, averaged over `window_s` (s) to remove the sway."""
-    time = truth["hw_time"]
-    yaw = yaw_of(quat_to_matrix(truth["base_quat_xyzw"]))
-    forward = np.cos(yaw) * truth["com_velocity"][:, 0] + np.sin(yaw) * truth["com_velocity"][:, 1]
-    if time.size < 2:
-        return time, forward
-    n = max(1, int(round(window_s / np.median(np.diff(time)))))
-    if forward.size < n:
-        return time, forward
-    mean = np.convolve(forward, np.ones(n) / n, mode="valid")  # only where the whole window is in
-    return time[n // 2: n // 2 + mean.size], mean
-
-
 def _plot_pitch(ax, time: np.ndarray, truth: dict[str, np.ndarray], pushes, fallen: bool) -> None:
     """Torso pitch against time (Fig. 2b, 3c), pushes shaded, a cross at a fall."""
     pitch = pitch_deg(quat_to_matrix(truth["base_quat_xyzw"]))
@@ -96,8 +83,8 @@ def _plot_pitch(ax, time: np.ndarray, truth: dict[str, np.ndarray], pushes, fall
 
 def _plot_velocity(ax, time: np.ndarray, truth: dict[str, np.ndarray], log) -> None:
     """Commanded and measured forward velocity against time (Fig. 3b)."""
-    t, forward = _heading_velocity(truth)
-    ax.plot(t, forward, color="tab:blue", label="measured (0.3 s mean)")
+    forward = heading_velocity(truth["hw_time"], truth["base_quat_xyzw"], truth["com_velocity"], 0.3)[:, 0]
+    ax.plot(truth["hw_time"], forward, color="tab:blue", label="measured (0.3 s mean)")
     if "velocity" in log.streams:
         ax.plot(time[: len(log["velocity"]["forward"])], log["velocity"]["forward"], "--", color="tab:red",
                 label="commanded")
@@ -153,8 +140,7 @@ def stride_bounds_active(step_target: np.ndarray, sole: np.ndarray, stance_side:
     rows = np.arange(len(stance_side))
     stance = sole[rows, np.where(walking, stance_side, 0), :2]
     delta = step_target[:, :2] - stance
-    c, s = np.cos(yaw_ref), np.sin(yaw_ref)
-    forward, across = c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]
+    forward, across = to_heading(yaw_ref, delta)
     outward = np.where(np.asarray(stance_side) == 1, 1.0, -1.0) * across  # the swing foot is on the other side
     with np.errstate(invalid="ignore"):
         return {"forward": walking & (np.abs(forward) >= limit.forward - tol),

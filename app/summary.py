@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from stepmpc.model import yaw_of
+from stepmpc.model import SIDES, RobotModel, yaw_of
 from stepmpc.stats import median_p99
 
 SETTLE_S = 2.0  # s after a walking command starts before its velocity tracking is measured
@@ -128,6 +128,14 @@ def centred_mean(values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def to_heading(yaw, xy) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame horizontal vectors `xy` (..., 2) in the heading frame of `yaw` (rad, x along
+    the heading): (along, across), m or m/s as `xy`."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y = np.asarray(xy, float)[..., 0], np.asarray(xy, float)[..., 1]
+    return c * x + s * y, -s * x + c * y
+
+
 def heading_velocity(time: np.ndarray, base_quat_xyzw: np.ndarray, com_velocity: np.ndarray,
                      window_s: float) -> np.ndarray:
     """(n, 3): forward and lateral CoM velocity (m/s) in the heading frame (x along the base's yaw)
@@ -137,9 +145,8 @@ def heading_velocity(time: np.ndarray, base_quat_xyzw: np.ndarray, com_velocity:
     if time.size < 2:
         return np.full((time.size, 3), np.nan)
     yaw = np.unwrap(yaw_of(quat_to_matrix(base_quat_xyzw)))
-    c, s = np.cos(yaw), np.sin(yaw)
-    v = np.asarray(com_velocity, float)
-    raw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], np.gradient(yaw, time)], axis=1)
+    forward, lateral = to_heading(yaw, com_velocity)
+    raw = np.stack([forward, lateral, np.gradient(yaw, time)], axis=1)
     return centred_mean(raw, int(round(window_s / np.median(np.diff(time)))))
 
 
@@ -198,10 +205,8 @@ def push_events(events: dict[str, np.ndarray]) -> list[tuple[float, float]]:
             if (match := PUSH_EVENT.match(str(text)))]
 
 
-def sole_midpoints(model, truth: dict[str, np.ndarray], tick: int) -> np.ndarray:
+def sole_midpoints_at(model, truth: dict[str, np.ndarray], tick: int) -> np.ndarray:
     """(2, 3): the left and right soles' midpoints (mid heel-toe) at a tick of the ground truth, m, world."""
-    from stepmpc.model import SIDES
-
     q = model.configuration(truth["joint_position"][tick], truth["base_position"][tick],
                             truth["base_quat_xyzw"][tick])
     points = model.contact_points_in_world(q)
@@ -211,8 +216,6 @@ def sole_midpoints(model, truth: dict[str, np.ndarray], tick: int) -> np.ndarray
 def recovery(truth: dict[str, np.ndarray], pushes: list[tuple[float, float]], robot) -> list[dict]:
     """Per push, the recovery figures of the module docstring, from the ground truth; `robot` the
     robot config (for the soles' kinematics)."""
-    from stepmpc.model import RobotModel
-
     time = truth["hw_time"]
     if time.size == 0:
         return []
@@ -234,9 +237,9 @@ def recovery(truth: dict[str, np.ndarray], pushes: list[tuple[float, float]], ro
         if after.size and at_rest[after[-1]]:
             rest_tick = after[0] if unrest.size == 0 else unrest[-1] + 1
         last = span[-1]
-        mid = sole_midpoints(model, truth, last)
+        mid = sole_midpoints_at(model, truth, last)
         yaw = float(yaw_of(quat_to_matrix(truth["base_quat_xyzw"][last])))
-        apart = mid[0, :2] - mid[1, :2]
+        stagger, width = to_heading(yaw, mid[0, :2] - mid[1, :2])
         settle = None if rest_tick is None else float(time[rest_tick] - end)
         out.append({
             "start_s": start, "duration_s": duration,
@@ -244,8 +247,8 @@ def recovery(truth: dict[str, np.ndarray], pushes: list[tuple[float, float]], ro
             "steps_to_rest": None if rest_tick is None else sum(1 for tick, _ in steps if span[0] <= tick <= rest_tick),
             "settle_time_s": settle,
             "standing_within_2s": settle is not None and settle <= STANDING_WITHIN_S,
-            "final_stance_width_m": float(-np.sin(yaw) * apart[0] + np.cos(yaw) * apart[1]),
-            "final_stagger_m": float(np.cos(yaw) * apart[0] + np.sin(yaw) * apart[1]),
+            "final_stance_width_m": float(width),
+            "final_stagger_m": float(stagger),
         })
     return out
 

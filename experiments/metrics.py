@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stepmpc.model import SIDES, RobotModel
 from stepmpc.app.plots import footsteps
-from stepmpc.app.summary import pitch_deg, quat_to_matrix
+from stepmpc.app.summary import pitch_deg, quat_to_matrix, sole_midpoints_at
+from stepmpc.model import SIDES, RobotModel
 
 REST_WINDOW_S = 0.5  # s of stillness at the end of a session that count as "at rest"
 
@@ -48,9 +48,7 @@ def sole_midpoints(steps: list[dict]) -> list[np.ndarray]:
 
 def initial_soles(truth: dict[str, np.ndarray], model: RobotModel) -> dict[str, np.ndarray]:
     """Sole midpoint of each foot at the first tick, m, world."""
-    q = model.configuration(truth["joint_position"][0], truth["base_position"][0], truth["base_quat_xyzw"][0])
-    points = model.contact_points_in_world(q)
-    return {side: 0.5 * (points[f"{side}_heel"] + points[f"{side}_toe"]) for side in SIDES}
+    return dict(zip(SIDES, sole_midpoints_at(model, truth, 0)))
 
 
 def step_lengths(truth: dict[str, np.ndarray], steps: list[dict], model: RobotModel) -> list[float]:
