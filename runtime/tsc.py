@@ -35,11 +35,9 @@ import pinocchio as pin
 import scipy.sparse as sp
 
 from stepmpc.config.tsc import TscConfig
+from stepmpc.line_foot import CONE_ROWS, CONTACT_ROWS, WRENCH, cone_bounds, line_foot_cone
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
-WRENCH = 6  # per foot: force (3) and moment (3)
-CONTACT_ROWS = (0, 1, 2, 4, 5)  # foot-frame rows of a line contact: no roll (Ding et al. 2022, sec. II-D)
-CONE_ROWS = 12
 _WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -85,40 +83,6 @@ class TscResult:
     ok: bool
     status: str
     iterations: int
-
-
-def line_foot_cone(friction: float, toe_length: float, heel_length: float) -> np.ndarray:
-    """The 12 x 6 matrix C of the line-foot contact wrench cone in the foot frame {F} (Ding et al.
-    2022, eq. (12), (13)), for wF = [fx, fy, fz, mx, my, mz]: row 0 is fz (bounded by
-    [fz_min, fz_max]), row 5 is mx (= 0), every other row reads C_i wF <= 0 (see `cone_bounds`)."""
-    mu, lt, lh = friction, toe_length, heel_length
-    c = np.zeros((CONE_ROWS, WRENCH))
-    c[0] = [0, 0, 1, 0, 0, 0]
-    c[1] = [1, 0, -mu, 0, 0, 0]  # fx <= mu fz
-    c[2] = [-1, 0, -mu, 0, 0, 0]  # -fx <= mu fz
-    c[3] = [0, 1, -mu, 0, 0, 0]
-    c[4] = [0, -1, -mu, 0, 0, 0]
-    c[5] = [0, 0, 0, 1, 0, 0]  # m_x = 0: a line carries no roll moment
-    c[6] = [0, 0, -lh, 0, 1, 0]  # m_y <= fz l_h
-    c[7] = [0, 0, -lt, 0, -1, 0]  # -m_y <= fz l_t
-    # Eq. (13) split into heel and toe forces: F_y^h = (l_t fy - mz)/L, F_z^h = (my + l_t fz)/L,
-    # F_y^t = (mz + l_h fy)/L, F_z^t = (l_h fz - my)/L (L = l_h + l_t); |F_y^h| <= mu F_z^h and
-    # |F_y^t| <= mu F_z^t are four linear bounds on m_z.
-    c[8] = [0, lt, -mu * lt, 0, -mu, -1]
-    c[9] = [0, -lt, -mu * lt, 0, -mu, 1]
-    c[10] = [0, lh, -mu * lh, 0, mu, 1]
-    c[11] = [0, -lh, -mu * lh, 0, mu, -1]
-    return c
-
-
-def cone_bounds(in_contact: bool, fz_min: float, fz_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper bounds of the 12 cone rows; a foot not in contact gets fz = 0, which with
-    the other rows forces its whole wrench to zero."""
-    lower = np.full(CONE_ROWS, -np.inf)
-    upper = np.zeros(CONE_ROWS)
-    lower[5] = 0.0
-    lower[0], upper[0] = (fz_min, fz_max) if in_contact else (0.0, 0.0)
-    return lower, upper
 
 
 def static_wrenches(com: np.ndarray, soles: dict[str, np.ndarray], mass: float) -> dict[str, np.ndarray]:
