@@ -88,12 +88,14 @@ def log3(rotation: ca.SX) -> ca.SX:
     a|, cos(theta)), accurate everywhere (acos loses half the digits near 0 and near pi). Up to a
     quarter turn (cos >= 0), theta a = theta / |sin(theta) a| * sin(theta) a: atan2 keeps the
     ratio accurate down to the smallest angles; only R = I exactly makes it 0/0, where theta a is
-    the vee itself (zero). Beyond a quarter turn sin(theta) shrinks toward pi and rounding turns
+    the vee itself (zero). Beyond a quarter turn sin(theta) shrinks toward pi and rounding blurs
     the direction of vee(R - R^T) (its error is about eps / sin(theta)); there the axis comes
     from the symmetric part instead, (R + R^T)/2 - cos(theta) I = (1 - cos(theta)) a a^T: the
     column k of its largest diagonal entry (at least (1 - cos(theta))/3) is a a_k (1 - cos(theta)),
     normalised by sqrt((1 - cos(theta)) entry_kk) to a sign(a_k), and sin(theta) a_k gives the
-    sign. At theta = pi exactly both signs are the same rotation."""
+    sign. At theta = pi exactly both signs are the same rotation. Within a few ulps of the exact
+    log at every angle (tests/codegen/test_tsc_qp_data.py); pin.log3, which the Python TSC calls,
+    is up to ~1e-11 rad off some 0.01 rad short of pi (theta / sin(acos(cos theta)))."""
     r = rotation
     sine_axis = 0.5 * ca.vertcat(r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1])
     cosine = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1)

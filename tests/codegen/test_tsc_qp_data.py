@@ -42,19 +42,34 @@ def random_rotation(rng) -> np.ndarray:
     return pin.Quaternion(*(quaternion / np.linalg.norm(quaternion))).matrix()
 
 
+def rotated_by_at_most(rotation: np.ndarray, angle: float, rng) -> np.ndarray:
+    """`rotation` turned about a random axis by up to `angle` (rad)."""
+    axis = rng.normal(size=3)
+    return rotation @ pin.exp3(rng.uniform(0.0, angle) * axis / np.linalg.norm(axis))
+
+
+# Rotation errors stay below this (rad). Within ~0.01 rad of pi, pin.log3, which the Python TSC
+# uses, loses digits (theta / sin(acos(cos)) near pi: 1.2e-11 rad off for an error of pi - 0.004
+# against a 50-digit log of the same matrix, where the function's log3 is 4e-16 off); the log3 of
+# the function is tested at every angle below, against the exact one.
+ROTATION_ERROR = 3.0
+
+
 def random_case(robot_model, contact: dict, rng) -> tuple[np.ndarray, np.ndarray, TscReference]:
     """A random configuration (any base pose, joints within their limits), velocity and
     reference, with a swing target for every foot not in contact."""
     lower, upper = robot_model.model.lowerPositionLimit[7:], robot_model.model.upperPositionLimit[7:]
-    quaternion = pin.Quaternion(random_rotation(rng)).coeffs()
-    q = np.concatenate([rng.normal(0.0, 1.0, 3), quaternion, rng.uniform(lower, upper)])
+    base = random_rotation(rng)
+    q = np.concatenate([rng.normal(0.0, 1.0, 3), pin.Quaternion(base).coeffs(), rng.uniform(lower, upper)])
     v = rng.normal(0.0, 2.0, robot_model.nv)
     swing = {side: FootTarget(position=rng.normal(0.0, 0.5, 3), velocity=rng.normal(0.0, 1.0, 3),
-                              acceleration=rng.normal(0.0, 5.0, 3), rotation=random_rotation(rng))
+                              acceleration=rng.normal(0.0, 5.0, 3),
+                              rotation=rotated_by_at_most(robot_model.foot_placement(q, side).rotation,
+                                                          ROTATION_ERROR, rng))
              for side in SIDES if not contact[side]}
     ref = TscReference(
         contact=contact, com_position=q[:3] + rng.normal(0.0, 0.1, 3), com_velocity=rng.normal(0.0, 0.5, 3),
-        com_acceleration=rng.normal(0.0, 2.0, 3), torso_rotation=random_rotation(rng),
+        com_acceleration=rng.normal(0.0, 2.0, 3), torso_rotation=rotated_by_at_most(base, ROTATION_ERROR, rng),
         torso_angular_velocity=rng.normal(0.0, 1.0, 3), joint_positions=rng.uniform(lower, upper),
         wrench={side: rng.normal(0.0, 100.0, 6) for side in SIDES}, swing=swing,
         torso_angular_acceleration=rng.normal(0.0, 2.0, 3))
