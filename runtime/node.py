@@ -131,7 +131,7 @@ class RuntimeNode:
                "step_target": np.full(3, np.nan) if target is None else target,
                "stance_side": -1 if stance is None else SIDES.index(stance),
                "sole": [state.sole[side] for side in SIDES], "yaw_ref": controller.yaw_ref,
-               "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status}
+               "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status.code}
         for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
 
@@ -156,10 +156,12 @@ class RuntimeNode:
         world, NaN when none, kept from the last walking tick while standing; stance_side: the
         gait's stance foot, 0 left, 1 right, -1 standing; sole: the estimated sole points, left
         and right, m world; yaw_ref: the heading reference, rad from world x; tsc_failed: the TSC
-        QP failed this tick; tsc_status: its OSQP status code, `TaskSpaceController.last_status`), timing/*
+        QP failed this tick; tsc_status: its solver's status code, `TaskSpaceController.last_status`,
+        OSQP's or DAQP's as meta's tsc_solver says), timing/*
         compute samples in microseconds, terrain/* one row per terrain plane estimate
         (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
-        disarm_reason and disarm_time (s), the terrain estimates rejected as too steep)."""
+        disarm_reason and disarm_time (s), tsc_solver: the TSC's QP solver, "osqp" or "daqp",
+        the terrain estimates rejected as too steep)."""
         import json
 
         counters = self.controller.counters
@@ -169,6 +171,7 @@ class RuntimeNode:
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "disarm_reason": self.stats.disarm_reason,
                 "disarm_time": self.stats.disarm_time, "qp_failures": counters.qp_failures,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
+                "tsc_solver": self.controller.tsc.solver.backend,
                 "terrain_rejected": self.controller.terrain.rejected}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 

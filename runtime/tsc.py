@@ -7,7 +7,7 @@ Orin (2013) on the full-body dynamics, eq. (14):
 
 Decision variable z = [qdd (nv = 24), w_left (6), w_right (6)]: the generalised acceleration and
 each foot's contact wrench, force and moment about the sole point {F}, in world axes. The QP, in
-OSQP's standard form
+the standard form of its solvers (OSQP and DAQP, runtime/tsc_solvers.py)
 
     minimise  1/2 z^T P z + q^T z   subject to  l <= A z <= u,
 
@@ -20,9 +20,10 @@ torso orientation, swing foot, wrench near the reference, posture, small |qdd|^2
                     is free to roll about its own x axis, so the roll row is left out
     wrench cone     eq. (12) and (13) in the foot frame, per foot; a swing foot's wrench is 0.
 
-Every matrix has a fixed pattern, its structural non-zeros (`_structure`): OSQP is set up once
-and then only `update`d, warm started from the previous solution. Units SI; world frame x
-forward, y left, z up; q and v in Pinocchio's convention (see `stepmpc.model`).
+Every matrix has a fixed pattern, its structural non-zeros (`_structure`): the solver
+(`[solver] backend` in config/tsc.toml) is set up once and then only updated, each solve
+starting from the previous one. Units SI; world frame x forward, y left, z up; q and v in
+Pinocchio's convention (see `stepmpc.model`).
 """
 
 from __future__ import annotations
@@ -30,12 +31,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import osqp
 import pinocchio as pin
-import scipy.sparse as sp
 
 from stepmpc.config.tsc import TscConfig
 from stepmpc.model import GRAVITY, SIDES, RobotModel
+
+from .tsc_solvers import DaqpSolver, OsqpSolver, QpStatus, make_solver
 
 WRENCH = 6  # per foot: force (3) and moment (3)
 CONTACT_ROWS = (0, 1, 2, 4, 5)  # foot-frame rows of a line contact: no roll (Ding et al. 2022, sec. II-D)
@@ -77,7 +78,8 @@ class TscReference:
 @dataclass
 class TscResult:
     """The QP's answer: joint torques (N m, 18), qdd (24), wrenches per foot (world axes, about the
-    sole point), whether the QP solved, OSQP's status text and iteration count."""
+    sole point), whether the QP solved (else all three are computed from z = 0 and not to be
+    used), the solver's status text and iteration count (`QpStatus`)."""
 
     tau: np.ndarray
     qdd: np.ndarray
@@ -163,26 +165,19 @@ class TaskSpaceController:
         foot = model.robot.foot
         self.cone = line_foot_cone(cfg.contact.friction, foot.toe_length, foot.heel_length)
         self.tau_max = np.array([j.effort_limit for j in model.robot.actuated_joints])
-        # Fixed patterns in CSC (column-major) order: the structural non-zeros of A and of P's
-        # upper triangle (see `_structure`). The dense buffers below are filled every tick and
-        # OSQP is given their entries on these patterns.
-        a_mask, p_mask = self._structure()
-        self._a_take = np.flatnonzero(a_mask.ravel(order="F"))  # into A's column-major ravel
-        self._a_indices = self._a_take % self.m
-        self._a_indptr = np.concatenate([[0], np.cumsum(a_mask.sum(axis=0))])
-        p_entries = np.flatnonzero(p_mask.ravel(order="F"))
-        self._p_rows, self._p_cols = p_entries % self.n, p_entries // self.n
-        self._p_indptr = np.concatenate([[0], np.cumsum(p_mask.sum(axis=0))])
-        self._p_flat = self._p_rows * self.n + self._p_cols  # the same entries in P's C-order ravel
-        self._solver: osqp.OSQP | None = None
+        # The structural non-zeros of A and of P's upper triangle (see `_structure`): OSQP is
+        # given the dense buffers' entries on these patterns; DAQP the dense buffers themselves.
+        self.a_pattern, self.p_pattern = self._structure()
+        self.solver: OsqpSolver | DaqpSolver = make_solver(cfg.solver, self.a_pattern, self.p_pattern)
         self._data = model.model.createData()
         self._zero_v = np.zeros(self.nv)
         self._soles = {side: model.feet[side].sole for side in SIDES}
-        # Buffers filled in place every tick. A is column-major, so that its ravel in OSQP's CSC
-        # order is a view; the entries no row ever writes (contact rows x wrench columns, cone
-        # rows x qdd and the other foot's wrench) stay the pattern's structural zeros. P's wrench
-        # block is the constant diagonal of the wrench weights; its qdd block is rebuilt per tick.
-        self._a = np.zeros((self.m, self.n), order="F")
+        # Buffers filled in place every tick. A is in the solver's order (OSQP: column-major, so
+        # that its ravel in CSC order is a view; DAQP: row-major, as it reads A); the entries no
+        # row ever writes (contact rows x wrench columns, cone rows x qdd and the other foot's
+        # wrench) stay the pattern's structural zeros. P's wrench block is the constant diagonal
+        # of the wrench weights; its qdd block is rebuilt per tick, both triangles.
+        self._a = np.zeros((self.m, self.n), order=self.solver.matrix_order)
         self._lower = np.empty(self.m)
         self._upper = np.empty(self.m)
         self._p = np.zeros((self.n, self.n))
@@ -325,10 +320,10 @@ class TaskSpaceController:
         return p, lin
 
     @property
-    def last_status(self) -> int:
-        """OSQP's status code of the last solve (`osqp.SolverStatus`: 1 solved, 2 solved
-        inaccurately, 3 primal infeasible, 7 iteration limit, ...), 0 before the first."""
-        return 0 if self._solver is None else int(self._solver._solver.info.status_val)
+    def last_status(self) -> QpStatus:
+        """How the last solve ended, in the solver's terms (`QpStatus`: backend, code, text, ok,
+        iterations); code 0 and ok False before the first."""
+        return self.solver.status
 
     def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
         """Solve the QP for state (q, v) (Pinocchio convention) and the reference; the torques
@@ -339,37 +334,14 @@ class TaskSpaceController:
         kin = self._kinematics(q, v)
         a, lower, upper = self._constraints(kin, v, ref.contact)
         p, lin = self._cost(kin, q, v, ref)
-        a_values = a.ravel(order="F").take(self._a_take)
-        p_values = p.take(self._p_flat)
-        if self._solver is None:
-            self._solver = osqp.OSQP()
-            s = self.cfg.solver
-            self._solver.setup(
-                P=sp.csc_matrix((p_values, self._p_rows, self._p_indptr), shape=(self.n, self.n)),
-                q=lin, A=sp.csc_matrix((a_values, self._a_indices, self._a_indptr), shape=(self.m, self.n)),
-                l=lower, u=upper, verbose=False, warm_starting=True, polishing=False,
-                max_iter=s.max_iter, eps_abs=s.eps_abs, eps_rel=s.eps_rel, check_termination=10)
-            self._infinity = osqp.constant("OSQP_INFTY")
-        else:
-            # What osqp.OSQP.update does (bounds clipped at OSQP's infinity, then the vectors and
-            # matrices replaced), called on its extension solver directly: the wrapper's per-call
-            # Python work (constant look-ups, the derivative cache, which this TSC never uses,
-            # and in `solve` an info namespace) cost about a tenth of the whole tick (osqp 1.1.3:
-            # the public update + solve took 15-19 us more per call than these ~135 us ones, with
-            # bitwise equal results). pyproject.toml pins that osqp; tests/runtime/test_tsc_osqp.py
-            # fails when these internals change.
-            self._solver._solver.update_data_vec(q=lin, l=np.maximum(lower, -self._infinity),
-                                                 u=np.minimum(upper, self._infinity))
-            self._solver._solver.update_data_mat(P_x=p_values, P_i=None, A_x=a_values, A_i=None)
-        solver = self._solver._solver
-        solver.solve()
-        info = solver.info
-        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        z = solver.solution.x if ok else np.zeros(self.n)
+        z = self.solver.solve(p, lin, a, lower, upper)
+        status = self.solver.status
+        if not status.ok:
+            z = np.zeros(self.n)
         qdd = z[: self.nv]
         wrench = {side: z[self.cols_wrench[side]].copy() for side in SIDES}
         tau = kin["H"][6:] @ qdd + kin["C"][6:]
         for side in SIDES:
             tau -= kin["feet"][side]["jac"][:, 6:].T @ wrench[side]
-        return TscResult(tau=np.clip(tau, -self.tau_max, self.tau_max), qdd=qdd.copy(), wrench=wrench, ok=ok,
-                         status=info.status, iterations=int(info.iter))
+        return TscResult(tau=np.clip(tau, -self.tau_max, self.tau_max), qdd=qdd.copy(), wrench=wrench, ok=status.ok,
+                         status=status.text, iterations=status.iterations)

@@ -1,13 +1,19 @@
 """Task-space controller settings (`config/tsc.toml`): task weights and gains, contact model,
-solver tolerances. Ding et al. 2022, sec. III-A, eq. (14); Wensing and Orin 2013.
+the QP solver and its tolerances. Ding et al. 2022, sec. III-A, eq. (14); Wensing and Orin 2013.
 
 Units SI. A task's `kp` is in 1/s^2 and `kd` in 1/s (accelerations per unit of error); `weight`
 is dimensionless relative to the other tasks of the weighted least squares.
+
+`[solver] backend` picks the QP solver: "daqp" (dual active set on the dense QP: exact to its
+primal tolerance, a few iterations per tick warm started) or "osqp" (ADMM on the sparse QP:
+approximate to its eps, which on this ill-conditioned QP, P's condition number about 1e7, can
+leave N m of torque error); `[solver.osqp]` and `[solver.daqp]` hold each one's settings.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from .loader import check
 
@@ -32,10 +38,32 @@ class ContactModel:
 
 
 @dataclass(frozen=True)
-class SolverSettings:
-    max_iter: int = field(metadata=check(ge=10, le=100000))
+class OsqpSettings:
+    """OSQP (ADMM, sparse, warm started from the previous tick's solution): stops when the primal
+    and dual residuals fall below eps_abs + eps_rel * scale, checked every 10 iterations."""
+
+    max_iter: int = field(metadata=check(ge=10, le=100000, doc="ADMM iterations before giving up"))
     eps_abs: float = field(metadata=check(gt=0.0, lt=1.0))
     eps_rel: float = field(metadata=check(gt=0.0, lt=1.0))
+
+
+@dataclass(frozen=True)
+class DaqpSettings:
+    """DAQP (dual active set, dense, warm started from the previous tick's active set): the
+    solution is exact for its active set, feasible to primal_tol."""
+
+    max_iter: int = field(metadata=check(ge=1, le=100000, doc="active-set changes before giving up"))
+    primal_tol: float = field(metadata=check(gt=0.0, lt=1.0, doc="constraint violation accepted (units of each row)"))
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Which QP solver the TSC uses (`backend`) and each one's settings; both solve the same QP
+    (runtime/tsc.py)."""
+
+    backend: Literal["osqp", "daqp"] = field(metadata=check(doc="the QP solver of the TSC"))
+    osqp: OsqpSettings
+    daqp: DaqpSettings
 
 
 @dataclass(frozen=True)

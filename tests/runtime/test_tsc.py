@@ -1,4 +1,5 @@
-"""Task-space controller QP without physics: eq. (14), contact and cone constraints, limits."""
+"""Task-space controller QP without physics: eq. (14), contact and cone constraints, limits; each
+check for both QP solvers (`[solver] backend`), and the two solvers against each other."""
 
 import dataclasses
 
@@ -11,9 +12,24 @@ from stepmpc.runtime.tsc import (FootTarget, TaskSpaceController, TscReference, 
                                  static_wrenches)
 
 
+BACKENDS = ("osqp", "daqp")
+
+
+def with_solver(cfg, backend: str, **settings):
+    """The TSC configuration `cfg` with QP solver `backend`, its settings replaced by `settings`."""
+    solver = dataclasses.replace(cfg.solver, backend=backend)
+    own = dataclasses.replace(getattr(solver, backend), **settings)
+    return dataclasses.replace(cfg, solver=dataclasses.replace(solver, **{backend: own}))
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def backend(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def tsc(robot_model, config):
-    return TaskSpaceController(robot_model, config.tsc)
+def tsc(robot_model, config, backend):
+    return TaskSpaceController(robot_model, with_solver(config.tsc, backend))
 
 
 def standing_reference(robot_model, q, contact, swing=None):
@@ -117,10 +133,10 @@ def test_single_support_with_a_swing_target_and_a_moving_state(robot_model, tsc)
     check_dynamics_and_contacts(robot_model, tsc, q, v, ref, result)
 
 
-def test_torques_stay_within_limits_when_the_tasks_ask_too_much(robot_model, config):
+def test_torques_stay_within_limits_when_the_tasks_ask_too_much(robot_model, config, backend):
     # A cone without its normal-force cap, so that the joint torque limits are what binds.
     contact = dataclasses.replace(config.tsc.contact, fz_max=1e4)
-    tsc = TaskSpaceController(robot_model, dataclasses.replace(config.tsc, contact=contact))
+    tsc = TaskSpaceController(robot_model, dataclasses.replace(with_solver(config.tsc, backend), contact=contact))
     q = robot_model.nominal_configuration.copy()
     v = np.zeros(robot_model.nv)
     ref = standing_reference(robot_model, q, {"left": True, "right": True})
@@ -141,7 +157,7 @@ def test_a_foot_in_the_air_without_target_is_refused(robot_model, tsc):
 
 def test_pattern_holds_every_nonzero(robot_model, tsc):
     """OSQP gets A and P on their structural non-zeros only: at random states, in stance and in
-    swing, every entry outside that pattern is exactly zero."""
+    swing, every entry outside that pattern is exactly zero (in either solver's buffers)."""
     rng = np.random.default_rng(3)
     a_mask, p_mask = tsc._structure()
     nominal = robot_model.nominal_configuration
@@ -160,3 +176,63 @@ def test_pattern_holds_every_nonzero(robot_model, tsc):
             assert np.all(a[~a_mask] == 0.0)
             assert np.all(np.triu(p)[~p_mask] == 0.0)
             assert np.count_nonzero(a[a_mask]) > 0.9 * a_mask.sum()  # the pattern is not loose either
+
+
+def moving_states(robot_model, count: int):
+    """(q, v, reference) at random states near the nominal stance, moving, cycling through double
+    support, left stance and right stance (the swing foot 5 cm forward and up as its target)."""
+    rng = np.random.default_rng(7)
+    cycle = ({"left": True, "right": True}, {"left": True, "right": False}, {"left": False, "right": True})
+    for k in range(count):
+        q = robot_model.nominal_configuration.copy()
+        q[7:] += rng.normal(0.0, 0.03, robot_model.n_joints)
+        v = rng.normal(0.0, 0.2, robot_model.nv)
+        contact = cycle[k % 3]
+        swing = {s: FootTarget(position=robot_model.foot_placement(q, s).translation + [0.05, 0.0, 0.05])
+                 for s in SIDES if not contact[s]}
+        ref = standing_reference(robot_model, q, contact, swing)
+        ref.com_acceleration = rng.normal(0.0, 1.0, 3)
+        yield q, v, ref
+
+
+def test_the_two_solvers_agree_on_the_torques(robot_model, config):
+    """DAQP as configured against OSQP converged far below its configured eps (1e-10), one pair of
+    controllers carried through contact changes (each solve starting from the previous one):
+    the torques agree to 1e-3 N m, against about 6e-3 N m of encoder velocity noise through the
+    drivers' damping. OSQP as configured (eps 1e-5) is off by up to a few N m here."""
+    daqp = TaskSpaceController(robot_model, with_solver(config.tsc, "daqp"))
+    osqp = TaskSpaceController(robot_model, with_solver(config.tsc, "osqp", eps_abs=1e-10, eps_rel=1e-10,
+                                                        max_iter=100000))
+    for q, v, ref in moving_states(robot_model, 9):
+        exact, converged = daqp.solve(q, v, ref), osqp.solve(q, v, ref)
+        assert exact.ok and converged.ok, (exact.status, converged.status)
+        np.testing.assert_allclose(exact.tau, converged.tau, rtol=0.0, atol=1e-3, err_msg=str(ref.contact))
+        for side in SIDES:
+            np.testing.assert_allclose(exact.wrench[side], converged.wrench[side], rtol=0.0, atol=1e-2)
+
+
+def test_last_status_is_the_solvers_own(robot_model, config, backend):
+    tsc = TaskSpaceController(robot_model, with_solver(config.tsc, backend))
+    assert tsc.last_status.code == 0 and not tsc.last_status.ok  # nothing solved yet
+    q, v, ref = next(moving_states(robot_model, 1))
+    result = tsc.solve(q, v, ref)
+    status = tsc.last_status
+    assert status.backend == backend and status.ok and result.ok
+    assert (status.code, status.text) == {"osqp": (1, "solved"), "daqp": (1, "optimal")}[backend]
+    assert result.status == status.text and result.iterations == status.iterations >= 1
+
+
+def test_a_daqp_solve_out_of_iterations_fails_and_the_solver_recovers(robot_model, config):
+    # This single-support state takes DAQP 16 active-set changes from a cold start; 2 are not enough.
+    tsc = TaskSpaceController(robot_model, with_solver(config.tsc, "daqp", max_iter=2))
+    _, (q, v, ref), _ = moving_states(robot_model, 3)
+    failed = tsc.solve(q, v, ref)
+    assert not failed.ok and tsc.last_status.code == -4 and failed.status == "iteration limit"
+    # Standing still at the nominal stance takes one: solved, as by a fresh controller.
+    q = robot_model.nominal_configuration.copy()
+    v = np.zeros(robot_model.nv)
+    ref = standing_reference(robot_model, q, {"left": True, "right": True})
+    fresh = TaskSpaceController(robot_model, with_solver(config.tsc, "daqp"))
+    solved, expected = tsc.solve(q, v, ref), fresh.solve(q, v, ref)
+    assert solved.ok and solved.iterations == 1, solved.status
+    np.testing.assert_allclose(solved.tau, expected.tau, rtol=0.0, atol=1e-9)

@@ -1,4 +1,4 @@
-"""The osqp-python internals the TSC calls (runtime/tsc.py, `TaskSpaceController.solve`) still
+"""The osqp-python internals the TSC calls (runtime/tsc_solvers.py, `OsqpSolver.solve`) still
 exist and still do what the public `OSQP.update` / `OSQP.solve` do, bit for bit. The TSC skips the
 public wrapper for its per-call Python overhead (about 15-20 us of a ~135 us update + solve) and
 pyproject.toml pins the osqp it was tested with; a failure here means a new osqp changed them."""
@@ -8,7 +8,7 @@ import osqp
 import scipy.sparse as sp
 
 TESTED = "1.1.3"
-WHAT = f"runtime/tsc.py calls osqp-python's private OSQP._solver (tested with osqp {TESTED}, installed {osqp.__version__})"
+WHAT = f"runtime/tsc_solvers.py calls osqp-python's private OSQP._solver (tested with osqp {TESTED}, installed {osqp.__version__})"
 
 
 def small_qp(k: int):
