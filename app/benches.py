@@ -1,6 +1,7 @@
-"""Commands `stepmpc bench lmpc`, `stepmpc bench controller` and `stepmpc bench loop`: the
-benchmarks that drive more than one package (the generated C against its Python reference; the
-controller against the emulator; the whole stack in lockstep). `stepmpc bench link` is the
+"""Commands `stepmpc bench lmpc`, `stepmpc bench controller`, `stepmpc bench loop` and `stepmpc
+bench tsc`: the benchmarks that drive more than one package (the generated C against its Python
+reference; the controller against the emulator; the whole stack in lockstep; the TSC's QPs of a
+lockstep run through its solvers and a peer). `stepmpc bench link` is the
 emulator's own (`stepmpc.sim.cli`). Benchmarks print figures; no test asserts a timing."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from stepmpc.commandline import bench_subparsers, print_json
+from stepmpc.commandline import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import load_config
 
 
@@ -37,6 +38,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     loop.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
     loop.add_argument("--seconds", type=float, default=8.0, help="simulated seconds (default 8)")
     loop.set_defaults(func=run_bench_loop)
+
+    tsc = group.add_parser(
+        "tsc", help="the TSC's QPs of short lockstep runs through OSQP, DAQP and proxsuite: time, accuracy, failures")
+    tsc.add_argument("--json", action="store_true", help="print one JSON object (the only output form)")
+    tsc.add_argument("--scenario", action="append", metavar="NAME", dest="scenarios",
+                     help="a scenario to record (repeatable; default: walk and push)")
+    tsc.add_argument("--seconds", type=float, default=6.0, help="simulated seconds of each scenario (default 6)")
+    tsc.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
+    add_cpu_argument(tsc)
+    tsc.set_defaults(func=run_bench_tsc)
 
 
 def run_bench_lmpc(args) -> int:
@@ -80,4 +91,16 @@ def run_bench_loop(args) -> int:
         "lmpc_solve_us": summary["lmpc_solve_us"], "tick_rate_hz": hardware.tick_rate,
         "tick_budget_us": 1e6 / hardware.tick_rate, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
     })
+    return 0
+
+
+def run_bench_tsc(args) -> int:
+    """`stepmpc bench tsc`: see `stepmpc.app.bench_tsc`."""
+    from .bench_tsc import run
+
+    if not args.seconds > 0:
+        print(f"stepmpc bench tsc: --seconds must be > 0 (got {args.seconds})", file=sys.stderr)
+        return 2
+    pin_to_cpu(args.cpu)
+    print_json(run(load_config(args.config), args.scenarios or ["walk", "push"], args.seconds, args.controller))
     return 0
