@@ -140,8 +140,11 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     # messages are not ordered with the packets, and a lockstep run must not depend on them.
     runtime_args = ["runtime", "--controller", controller, "--connect", endpoint, "--log", str(out / "runtime.npz"),
                     "--scenario", scenario]
-    if controller == "lmpc":  # the runtime loads the library and never builds it: build it now if stale
+    # The runtime loads the generated solvers' libraries and never builds them: build them now if stale.
+    if controller == "lmpc":
         runtime_args += ["--lmpc-library", str(shared_library("native"))]
+    if config.tsc.implementation == "generated":
+        runtime_args += ["--tsc-library", str(shared_library("native", solver="tsc"))]
     runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     if len(cpus) >= 2:  # a core each: neither process waits for, or is moved off, a core (lockstep too)

@@ -1,4 +1,5 @@
-"""`stepmpc build`: compile generated/ with CMake, natively or for aarch64 (Debian's cross gcc).
+"""`stepmpc build`: compile generated/ (the LMPC and the TSC) with CMake, natively or for aarch64
+(Debian's cross gcc).
 
 The build directory is BUILD_ROOT/lmpc-<target> (the checkout's gitignored build/, or for an installed
 package the user's cache dir: `stepmpc.paths`; the layout is `stepmpc.lmpc_library`'s). A stamp file
@@ -13,7 +14,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from stepmpc.lmpc_library import (SHARED_LIBRARY, STAMP, TARGETS, build_dir, built_library, generated_dir,
+from stepmpc.lmpc_library import (LIBRARIES, STAMP, TARGETS, build_dir, built_library, generated_dir,
                                   source_stamp, versioned_library)
 
 
@@ -53,16 +54,19 @@ def build(target: str = "native", source: Path | None = None, build_root: Path |
         configure.append(f"-DCMAKE_TOOLCHAIN_FILE={source / 'toolchain-aarch64.cmake'}")
     _run(configure, out)
     _run(["cmake", "--build", str(out), "-j", "2"], out)
-    # The content-addressed copy that processes load (see stepmpc.lmpc_library).
-    shutil.copy2(out / SHARED_LIBRARY, out / versioned_library(stamp))
+    # The content-addressed copies that processes load (see stepmpc.lmpc_library).
+    for solver, library in LIBRARIES.items():
+        shutil.copy2(out / library, out / versioned_library(stamp, solver))
     (out / STAMP).write_text(json.dumps({"source": str(source), "stamp": stamp}) + "\n")
     return out
 
 
-def shared_library(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path:
-    """The shared library built from the current generated tree, built first if needed."""
+def shared_library(target: str = "native", source: Path | None = None, build_root: Path | None = None,
+                   solver: str = "lmpc") -> Path:
+    """The shared library of `solver` ("lmpc" or "tsc") built from the current generated tree,
+    built first if needed."""
     ensure_built(target, source, build_root)
-    return built_library(target, source, build_root)
+    return built_library(target, source, build_root, solver)
 
 
 def ensure_built(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path:

@@ -11,7 +11,8 @@ from stepmpc.config import load_config
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    codegen = subparsers.add_parser("codegen", help="generate the LMPC's C code (into generated/ in a checkout)")
+    codegen = subparsers.add_parser("codegen",
+                                    help="generate the LMPC's and the TSC's C code (into generated/ in a checkout)")
     codegen.add_argument("--check", action="store_true",
                          help="only check that the generated tree in use matches the current inputs "
                               "(non-zero exit if stale)")
@@ -54,5 +55,5 @@ def run_build(args) -> int:
     except BuildError as err:
         print(f"stepmpc build: {err}", file=sys.stderr)
         return 1
-    print(f"stepmpc build: {args.target} library and lmpc_test in {out}")
+    print(f"stepmpc build: {args.target} LMPC and TSC libraries, lmpc_test, tsc_test and solvers_test in {out}")
     return 0

@@ -1,7 +1,11 @@
-"""`stepmpc codegen`: config + robot model -> plain C for the LMPC, as a pipeline of named stages.
+"""`stepmpc codegen`: config + robot model -> plain C for the LMPC and the TSC, as a pipeline of
+named stages.
 
-    check_consistency -> build_functions -> manifest (input hash incl. tool versions)
-        -> emit_c (CasADi QP data + SRB model, OSQP embedded solver, C API, CMake) -> verify_pattern
+    check_consistency -> build_functions (LMPC) and tsc_codegen.build_function (TSC)
+        -> manifest (input hash incl. tool versions)
+        -> emit_c (LMPC: CasADi QP data + SRB model, OSQP embedded solver, C API; TSC: CasADi QP
+           data on the full-body terms, DAQP's sources, C API; one CMake project for both)
+        -> verify_pattern (LMPC), tsc_codegen.verify_dimensions (TSC)
 
 Everything is written into a staging directory and then swapped for generated/, so a stale file
 can never survive a regeneration. Output is deterministic: identical inputs give byte-identical
@@ -23,16 +27,20 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.config import Config, to_plain
+from stepmpc.model import RobotModel
 from stepmpc.paths import MANIFEST, source_file
+
+from . import tsc_codegen
 
 C_TEMPLATES = Path(__file__).resolve().parent / "c"
 PREFIX = "stepmpc_lmpc"
 # Every source whose content shapes the output; editing one makes generated/ stale. Named by
-# their checkout paths (the manifest's keys), read where this installation holds them.
+# their checkout paths (the manifest's keys), read where this installation holds them. The TSC's
+# are tsc_codegen's (its vendored DAQP files are among its input_parts).
 SOURCES = [
     "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "core/lmpc_abi.py",
     "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c",
-    "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake",
+    "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake", *tsc_codegen.SOURCES,
 ]
 # OSQP's emitted files we keep (its Makefile, setup.py, Python bindings and demo are dropped).
 OSQP_KEEP = ("src", "inc", "osqp_configure.h", f"{PREFIX}_osqp_workspace.c", f"{PREFIX}_osqp_workspace.h")
@@ -48,10 +56,15 @@ def _sha256(data: bytes) -> str:
 
 
 def tool_versions() -> dict[str, str]:
+    """The versions of what writes the C: CasADi, OSQP's code generator, and the rigid-body
+    algorithms (adam) and rotations (liecasadi) that build the TSC's full-body terms."""
+    from importlib.metadata import version
+
     import casadi
     import osqp
 
-    return {"casadi": casadi.__version__, "osqp": osqp.__version__}
+    return {"casadi": casadi.__version__, "osqp": osqp.__version__, "adam-robotics": version("adam-robotics"),
+            "liecasadi": version("liecasadi")}
 
 
 # --- stage 1 ---------------------------------------------------------------------------------
@@ -84,9 +97,10 @@ def build_functions(config: Config, body):
 
 
 # --- stage 3 ---------------------------------------------------------------------------------
-def input_record(config: Config, body) -> dict:
+def input_record(config: Config, body, model: RobotModel) -> dict:
     """Everything the output depends on, with the hash of each part and of the whole."""
     parts = {
+        **tsc_codegen.input_parts(config, model),
         "config.lmpc": _sha256(json.dumps(to_plain(config.lmpc), sort_keys=True).encode()),
         "config.robot": _sha256(json.dumps(to_plain(config.robot), sort_keys=True).encode()),
         "rigid_body": _sha256(json.dumps([repr(body.mass), repr(body.com_height),
@@ -223,8 +237,9 @@ def _emit_osqp(fn, config: Config, body, target: Path) -> None:
                 path.write_text(stripped)
 
 
-def emit_c(fn, config: Config, body, record: dict, target: Path) -> None:
-    """Write the whole generated/ tree into the empty directory `target`."""
+def emit_c(fn, tsc_fn, config: Config, body, model: RobotModel, record: dict, target: Path) -> None:
+    """Write the whole generated/ tree into the empty directory `target` (`tsc_fn`: the TSC's
+    function, `tsc_codegen.build_function`)."""
     cfg = config.lmpc
     (target / "include").mkdir(parents=True)
     (target / "src").mkdir()
@@ -234,6 +249,7 @@ def emit_c(fn, config: Config, body, record: dict, target: Path) -> None:
     (target / "include" / "stepmpc_lmpc_dims.h").write_text(_dims_header(fn, cfg.horizon, cfg.osqp.rho, record))
     for name in ("stepmpc_lmpc.c", "lmpc_test.c"):
         shutil.copy(C_TEMPLATES / name, target / "src")
+    tsc_codegen.emit(tsc_fn, config, model, record, target)
     for name in ("CMakeLists.txt", "toolchain-aarch64.cmake"):
         shutil.copy(C_TEMPLATES / name, target)
 
@@ -270,32 +286,39 @@ class Report:
     nnz_p: int
     nnz_a: int
     n_parameters: int
+    tsc: dict[str, int]  # tsc_codegen.dimensions
     seconds: float
     input_hash: str
     size_bytes: int
 
     def text(self) -> str:
-        return (f"stepmpc codegen: {self.n_variables} variables, {self.n_constraints} constraints, "
-                f"nnz(P) {self.nnz_p}, nnz(A) {self.nnz_a}, {self.n_parameters} parameters; "
-                f"{self.size_bytes / 1e3:.0f} kB in {self.seconds:.1f} s (input hash {self.input_hash[:12]})")
+        return (f"stepmpc codegen: LMPC {self.n_variables} variables, {self.n_constraints} constraints, "
+                f"nnz(P) {self.nnz_p}, nnz(A) {self.nnz_a}, {self.n_parameters} parameters; TSC "
+                f"{self.tsc['n_variables']} variables, {self.tsc['n_constraints']} constraints (dense), "
+                f"{self.tsc['n_parameters']} parameters; {self.size_bytes / 1e3:.0f} kB in {self.seconds:.1f} s "
+                f"(input hash {self.input_hash[:12]})")
 
 
 def generate(config: Config, output: Path) -> Report:
     """Run every stage and replace `output` by the freshly generated tree."""
     start = time.perf_counter()
     body = check_consistency(config)
+    model = RobotModel(config.robot)
     fn = build_functions(config, body)
-    record = input_record(config, body)
+    tsc_fn = tsc_codegen.build_function(config, model)
+    tsc_codegen.verify_dimensions(tsc_fn, model)
+    record = input_record(config, body, model)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".generated-", dir=output.parent))
     try:
         tree = staging / "tree"
-        emit_c(fn, config, body, record, tree)
+        emit_c(fn, tsc_fn, config, body, model, record, tree)
         verify_pattern(fn, tree)
         manifest = {**record, "dimensions": {
             "horizon": config.lmpc.horizon, "n_parameters": fn.n_parameters, "n_variables": fn.n_variables,
-            "n_constraints": fn.n_constraints, "nnz_P": fn.p_sparsity.nnz(), "nnz_A": fn.a_sparsity.nnz()},
+            "n_constraints": fn.n_constraints, "nnz_P": fn.p_sparsity.nnz(), "nnz_A": fn.a_sparsity.nnz(),
+            "tsc": tsc_codegen.dimensions(model)},
             "outputs": output_hashes(tree)}
         (tree / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         if output.exists():
@@ -305,7 +328,7 @@ def generate(config: Config, output: Path) -> Report:
         shutil.rmtree(staging, ignore_errors=True)
     size = sum(p.stat().st_size for p in output.rglob("*") if p.is_file())
     return Report(fn.n_variables, fn.n_constraints, fn.p_sparsity.nnz(), fn.a_sparsity.nnz(), fn.n_parameters,
-                  time.perf_counter() - start, record["input_hash"], size)
+                  tsc_codegen.dimensions(model), time.perf_counter() - start, record["input_hash"], size)
 
 
 def read_manifest(output: Path) -> dict:
@@ -319,7 +342,7 @@ def check(config: Config, output: Path) -> str:
     """Raise StaleError naming what changed if `output` is not what `generate` would write for
     the current inputs (or was edited by hand); return the input hash otherwise."""
     manifest = read_manifest(output)
-    record = input_record(config, check_consistency(config))
+    record = input_record(config, check_consistency(config), RobotModel(config.robot))
     if record["input_hash"] != manifest["input_hash"]:
         changed = sorted(k for k, v in record["inputs"].items() if manifest["inputs"].get(k) != v)
         changed += sorted(set(manifest["inputs"]) - set(record["inputs"]))

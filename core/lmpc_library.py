@@ -1,13 +1,14 @@
-"""Where the LMPC's shared library is built, and how a process finds the one built from the
-current generated tree, without building anything (`stepmpc build`, in `stepmpc.codegen.build`,
-writes this layout; the runtime only reads it). The default tree and BUILD_ROOT are
-`stepmpc.paths`': the checkout's generated/ and build/, or for an installed package the user's.
+"""Where the generated solvers' shared libraries (the LMPC's and the TSC's, both from the one CMake
+project of generated/) are built, and how a process finds the ones built from the current
+generated tree, without building anything (`stepmpc build`, in `stepmpc.codegen.build`, writes
+this layout; the runtime only reads it). The default tree and BUILD_ROOT are `stepmpc.paths`': the
+checkout's generated/ and build/, or for an installed package the user's.
 
     BUILD_ROOT/lmpc-TARGET/                       the CMake build of generated/ for TARGET
     BUILD_ROOT/lmpc-TARGET/stepmpc-build-stamp    JSON {source, stamp}: the tree it was built from
-    BUILD_ROOT/lmpc-TARGET/libstepmpc_lmpc-HASH.so  a content-addressed copy of the library: a
-        process that already loaded an older build of the same path would otherwise get the old
-        code back from dlopen
+    BUILD_ROOT/lmpc-TARGET/libstepmpc_lmpc-HASH.so  a content-addressed copy of each library (and
+    BUILD_ROOT/lmpc-TARGET/libstepmpc_tsc-HASH.so   of the TSC's): a process that already loaded an
+        older build of the same path would otherwise get the old code back from dlopen
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ from . import paths
 
 TARGETS = ("native", "aarch64")
 STAMP = "stepmpc-build-stamp"
-SHARED_LIBRARY = "libstepmpc_lmpc.so"
+LIBRARIES = {"lmpc": "libstepmpc_lmpc.so", "tsc": "libstepmpc_tsc.so"}  # by solver
 
 
 class LibraryNotBuilt(RuntimeError):
-    """No usable LMPC library: none built from the current generated tree (the message names the
-    command to run), or one that does not load."""
+    """No usable library of a generated solver: none built from the current generated tree (the
+    message names the command to run), or one that does not load or does not fit."""
 
 
 def generated_dir(source: Path | None = None) -> Path:
@@ -45,13 +46,14 @@ def source_stamp(source: Path) -> str:
     return hashlib.sha256(manifest.read_bytes() + str(Path(source).resolve()).encode()).hexdigest()
 
 
-def versioned_library(stamp: str) -> str:
-    return SHARED_LIBRARY.replace(".so", f"-{stamp[:16]}.so")
+def versioned_library(stamp: str, solver: str = "lmpc") -> str:
+    return LIBRARIES[solver].replace(".so", f"-{stamp[:16]}.so")
 
 
-def built_library(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path | None:
-    """The library built from the current `source` tree (default generated/), or None when it is
-    missing or was built from another tree."""
+def built_library(target: str = "native", source: Path | None = None, build_root: Path | None = None,
+                  solver: str = "lmpc") -> Path | None:
+    """The library of `solver` ("lmpc" or "tsc") built from the current `source` tree (default
+    generated/), or None when it is missing or was built from another tree."""
     source = generated_dir(source)
     out = build_dir(target, build_root)
     try:
@@ -59,14 +61,15 @@ def built_library(target: str = "native", source: Path | None = None, build_root
         current = source_stamp(source)
     except (OSError, ValueError, KeyError):
         return None
-    library = out / versioned_library(stamp)
+    library = out / versioned_library(stamp, solver)
     return library if stamp == current and library.exists() else None
 
 
-def current_library(source: Path | None = None, build_root: Path | None = None) -> Path:
-    """The native library built from the current generated tree; LibraryNotBuilt otherwise."""
-    library = built_library("native", source, build_root)
+def current_library(source: Path | None = None, build_root: Path | None = None, solver: str = "lmpc") -> Path:
+    """The native library of `solver` built from the current generated tree; LibraryNotBuilt
+    otherwise."""
+    library = built_library("native", source, build_root, solver)
     if library is None:
-        raise LibraryNotBuilt(f"no LMPC library built from {generated_dir(source)} in {build_dir('native', build_root)}"
-                              ": run `stepmpc build`")
+        raise LibraryNotBuilt(f"no {solver.upper()} library built from {generated_dir(source)} in "
+                              f"{build_dir('native', build_root)}: run `stepmpc build`")
     return library

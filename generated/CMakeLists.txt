@@ -1,9 +1,11 @@
-# Build of the generated LMPC solver (written by `stepmpc codegen`; no Python needed).
+# Build of the generated LMPC and TSC (written by `stepmpc codegen`; no Python needed).
 #   cmake -S generated -B build/lmpc-native -DCMAKE_BUILD_TYPE=Release && cmake --build build/lmpc-native
 # aarch64:  add -DCMAKE_TOOLCHAIN_FILE=generated/toolchain-aarch64.cmake
-# Targets: stepmpc_lmpc_static (libstepmpc_lmpc.a), stepmpc_lmpc (libstepmpc_lmpc.so), lmpc_test.
+# Targets: stepmpc_lmpc_static (libstepmpc_lmpc.a), stepmpc_lmpc (libstepmpc_lmpc.so), lmpc_test;
+# stepmpc_tsc_static (libstepmpc_tsc.a), stepmpc_tsc (libstepmpc_tsc.so), tsc_test; solvers_test
+# (both libraries in one program).
 cmake_minimum_required(VERSION 3.13)
-project(stepmpc_lmpc C)
+project(stepmpc C)
 
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
@@ -11,8 +13,9 @@ endif()
 # -O3 (OSQP's own Makefile has no -O flag: 4x slower); -ffp-contract=off keeps results bitwise
 # equal across x86-64 and aarch64 (no fused multiply-add contraction).
 set(CMAKE_C_FLAGS_RELEASE "-O3 -DNDEBUG")
-set(STEPMPC_LMPC_FLAGS -ffp-contract=off -fno-math-errno)
+set(STEPMPC_FLAGS -ffp-contract=off -fno-math-errno)
 
+# --- the LMPC: CasADi QP data and SRB model, OSQP's embedded solver ---
 file(GLOB OSQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/osqp/src/*.c)
 set(CASADI_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_casadi.c)
 set(OSQP_WORKSPACE_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/osqp/stepmpc_lmpc_osqp_workspace.c)
@@ -40,7 +43,7 @@ set(INCLUDES
 
 add_library(stepmpc_lmpc_objects OBJECT ${SOURCES})
 target_include_directories(stepmpc_lmpc_objects PRIVATE ${INCLUDES})
-target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_LMPC_FLAGS})
+target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_FLAGS})
 set_target_properties(stepmpc_lmpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(stepmpc_lmpc_static STATIC $<TARGET_OBJECTS:stepmpc_lmpc_objects>)
@@ -53,8 +56,41 @@ target_include_directories(stepmpc_lmpc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inclu
 target_link_libraries(stepmpc_lmpc PUBLIC m)
 
 add_executable(lmpc_test ${CMAKE_CURRENT_SOURCE_DIR}/src/lmpc_test.c)
-target_compile_options(lmpc_test PRIVATE ${STEPMPC_LMPC_FLAGS})
+target_compile_options(lmpc_test PRIVATE ${STEPMPC_FLAGS})
 target_link_libraries(lmpc_test PRIVATE stepmpc_lmpc_static)
 
-install(TARGETS stepmpc_lmpc stepmpc_lmpc_static lmpc_test)
-install(FILES include/stepmpc_lmpc.h include/stepmpc_lmpc_dims.h DESTINATION include)
+# --- the TSC: CasADi QP data (full-body terms and tasks), DAQP (vendored, daqp/README.md) ---
+# DAQP's sources build warning-free as they are: no exemption. The TSC's CasADi code gets the
+# LMPC's (the uniform signature).
+file(GLOB DAQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/daqp/src/*.c)
+set(TSC_CASADI_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_tsc_casadi.c)
+set_source_files_properties(${TSC_CASADI_SOURCE} PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter")
+
+# Its own include directories: DAQP's headers have generic names (types.h, utils.h, ...).
+add_library(stepmpc_tsc_objects OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_tsc.c ${TSC_CASADI_SOURCE}
+  ${DAQP_SOURCES})
+target_include_directories(stepmpc_tsc_objects PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/daqp/include)
+target_compile_options(stepmpc_tsc_objects PRIVATE ${STEPMPC_FLAGS})
+set_target_properties(stepmpc_tsc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(stepmpc_tsc_static STATIC $<TARGET_OBJECTS:stepmpc_tsc_objects>)
+set_target_properties(stepmpc_tsc_static PROPERTIES OUTPUT_NAME stepmpc_tsc)
+target_include_directories(stepmpc_tsc_static PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(stepmpc_tsc_static PUBLIC m)
+
+add_library(stepmpc_tsc SHARED $<TARGET_OBJECTS:stepmpc_tsc_objects>)
+target_include_directories(stepmpc_tsc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(stepmpc_tsc PUBLIC m)
+
+add_executable(tsc_test ${CMAKE_CURRENT_SOURCE_DIR}/src/tsc_test.c)
+target_compile_options(tsc_test PRIVATE ${STEPMPC_FLAGS})
+target_link_libraries(tsc_test PRIVATE stepmpc_tsc_static)
+
+add_executable(solvers_test ${CMAKE_CURRENT_SOURCE_DIR}/src/solvers_test.c)
+target_compile_options(solvers_test PRIVATE ${STEPMPC_FLAGS})
+target_link_libraries(solvers_test PRIVATE stepmpc_lmpc_static stepmpc_tsc_static)
+
+install(TARGETS stepmpc_lmpc stepmpc_lmpc_static lmpc_test stepmpc_tsc stepmpc_tsc_static tsc_test solvers_test)
+install(FILES include/stepmpc_lmpc.h include/stepmpc_lmpc_dims.h include/stepmpc_tsc.h include/stepmpc_tsc_dims.h
+  DESTINATION include)

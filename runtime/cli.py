@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "hardware; default: inside the tick, deterministic)")
     runtime.add_argument("--lmpc-library", metavar="PATH", default=None,
                          help="the LMPC's shared library (default: the one `stepmpc build` built from generated/)")
+    runtime.add_argument("--tsc-library", metavar="PATH", default=None,
+                         help="the generated TSC's shared library, with [tsc] implementation = \"generated\" "
+                         "(default: the one `stepmpc build` built from generated/)")
     add_cpu_argument(runtime)
     runtime.set_defaults(func=run_runtime)
 
@@ -68,7 +71,8 @@ def run_runtime(args) -> int:
         velocity, source = None, "the command key"
     pin_to_cpu(args.cpu)
     print(f"stepmpc runtime: controller {args.controller}, velocity from {source}", flush=True)
-    stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library)
+    stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library,
+                  args.tsc_library)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
     return 1 if stats.disarmed_unhealthy else 0

@@ -6,7 +6,8 @@ supervisor (`supervisor`) advances the stand/walk transitions over the gait sche
 walking, the stepping strategy (`strategy`: capture point, bounded or not; `lmpc_stepping`: the
 LMPC), chosen once by name at construction, gives the step target and, the LMPC, a plan sample;
 the reference builder (`references`) turns these into the task-space QP's references with the
-swing trajectory (`swing`), and the QP (`tsc`) gives the torques. No I/O and no clock in the logic:
+swing trajectory (`swing`), and the QP gives the torques: `tsc` in Python, or the same QP as
+generated C (`tsc_generated`), as `[tsc] implementation` says. No I/O and no clock in the logic:
 time is the packets' hardware time (the wall clock only times the QPs for `counters`). With
 `lmpc_thread` the LMPC solves on a worker thread (`lmpc_worker`), as on the robot, and its plan is
 adopted when it arrives: for realtime runs; without it (the default) the LMPC solves inside the
@@ -52,6 +53,7 @@ from .supervisor import GaitSupervisor
 from .terrain import TerrainEstimator
 from .tick import Tick
 from .tsc import TaskSpaceController
+from .tsc_generated import GeneratedTsc
 
 # The stepping strategies by name (the names are `stepping.STRATEGIES`, for the command lines).
 STEPPING = {"lmpc": LmpcStepping.build, "cp-unbounded": CapturePointStepping.unbounded,
@@ -60,11 +62,12 @@ STEPPING = {"lmpc": LmpcStepping.build, "cp-unbounded": CapturePointStepping.unb
 
 class Controller:
     """The walking controller. `config` needs the robot, tsc, estimator and gait sections;
-    `strategy` is one of STRATEGIES; `lmpc_library`: the LMPC's shared library (default: the one
-    built from the current generated tree, see `stepmpc.lmpc_library`)."""
+    `strategy` is one of STRATEGIES; `lmpc_library`, `tsc_library`: the generated LMPC's and
+    TSC's shared libraries (default: the ones built from the current generated tree, see
+    `stepmpc.lmpc_library`; the TSC's is loaded only with `[tsc] implementation = "generated"`)."""
 
     def __init__(self, config: Config, strategy: str = "cp-bounded", lmpc_thread: bool = False,
-                 lmpc_library: Path | None = None):
+                 lmpc_library: Path | None = None, tsc_library: Path | None = None):
         if strategy not in STEPPING:
             raise ValueError(f"unknown stepping strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         self.strategy = strategy
@@ -74,7 +77,9 @@ class Controller:
         self.terrain = TerrainEstimator(config.estimator.terrain_settle_time, config.estimator.terrain_max_slope)
         self.gait = GaitScheduler(config.gait)
         self.agf = AdaptiveGaitFrequency(config.gait.adaptive_frequency)
-        self.tsc = TaskSpaceController(self.model, config.tsc)
+        self.tsc: TaskSpaceController | GeneratedTsc = (
+            GeneratedTsc(self.model, config.tsc, tsc_library) if config.tsc.implementation == "generated"
+            else TaskSpaceController(self.model, config.tsc))
         self.counters = ControllerCounters()
         geometry = StanceGeometry.of(self.model, config.robot.foot)
         self.stepping: SteppingStrategy = STEPPING[strategy](

@@ -51,14 +51,14 @@ class RuntimeStats:
 class RuntimeNode:
     """The controller behind a `Hardware`. `velocity(hw_time)` gives the walking command at each
     packet's hardware time, s (None: the hardware's, bound to each packet; see
-    `stepmpc.hardware`); `lmpc_thread`, `lmpc_library` as `Controller`'s."""
+    `stepmpc.hardware`); `lmpc_thread`, `lmpc_library`, `tsc_library` as `Controller`'s."""
 
     def __init__(self, config, strategy: str, hardware: Hardware,
                  velocity: Callable[[float], VelocityCommand] | None = None,
                  idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
-                 lmpc_library=None):
+                 lmpc_library=None, tsc_library=None):
         self.config = config
-        self.controller = Controller(config, strategy, lmpc_thread, lmpc_library)
+        self.controller = Controller(config, strategy, lmpc_thread, lmpc_library, tsc_library)
         self.hardware = hardware
         self.velocity_schedule = velocity
         self.idle_timeout = idle_timeout
@@ -161,7 +161,8 @@ class RuntimeNode:
         compute samples in microseconds, terrain/* one row per terrain plane estimate
         (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
         disarm_reason and disarm_time (s), tsc_solver: the TSC's QP solver, "osqp" or "daqp",
-        the terrain estimates rejected as too steep)."""
+        tsc_implementation: "python" or "generated" (config/tsc.toml), the terrain estimates
+        rejected as too steep)."""
         import json
 
         counters = self.controller.counters
@@ -171,7 +172,8 @@ class RuntimeNode:
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "disarm_reason": self.stats.disarm_reason,
                 "disarm_time": self.stats.disarm_time, "qp_failures": counters.qp_failures,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
-                "tsc_solver": self.controller.tsc.solver.backend,
+                "tsc_solver": self.controller.tsc.last_status.backend,
+                "tsc_implementation": self.config.tsc.implementation,
                 "terrain_rejected": self.controller.terrain.rejected}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 
@@ -196,15 +198,17 @@ def terrain_arrays(history) -> dict[str, np.ndarray]:
 
 
 def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False,
-          lmpc_library=None) -> RuntimeStats:
+          lmpc_library=None, tsc_library=None) -> RuntimeStats:
     """Run a RuntimeNode on the Zenoh link until the hardware stops or SIGINT/SIGTERM; write its
     log to `log_path`; `velocity(hw_time)` as RuntimeNode's; `lmpc_thread`: the LMPC on a worker
-    thread; `lmpc_library`: its shared library (see `Controller`)."""
+    thread; `lmpc_library`, `tsc_library`: the generated solvers' shared libraries (see
+    `Controller`)."""
     from stepmpc.link import HardwareClient
 
     client = HardwareClient(config.hardware.link, connect)
     try:
-        node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library)
+        node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library,
+                           tsc_library=tsc_library)
     except BaseException:
         client.close()
         raise

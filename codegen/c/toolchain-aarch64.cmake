@@ -1,4 +1,4 @@
-# Cross-compile the generated LMPC for a 64-bit ARM robot computer with Debian's
+# Cross-compile the generated LMPC and TSC for a 64-bit ARM robot computer with Debian's
 # gcc-aarch64-linux-gnu (apt-get install gcc-aarch64-linux-gnu; qemu-user to run it here).
 set(CMAKE_SYSTEM_NAME Linux)
 set(CMAKE_SYSTEM_PROCESSOR aarch64)

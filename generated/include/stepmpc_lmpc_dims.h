@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 8a5e62633e92b22cc245363a1f65aa070ff48fe6e7570a9b563787705d287901. */
+ * Input hash 3663ea5eef1727ec158ed09b806f4bae83af545aa80f84f331fd0d06a273d0a8. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -37,6 +37,20 @@ def test_deterministic_and_stale_detection(tmp_path, config_copy):
     assert main(["--config", str(config_dir), "codegen", "--check", "--output", str(out)]) == 0
 
 
+def test_tsc_settings_stale_the_tree_except_the_runtime_only_ones(tmp_path, config_copy):
+    """The generated TSC embeds config/tsc.toml but for `RUNTIME_ONLY`: changing those (which
+    code runs, the Python TSC's solver, the drivers' damping) leaves the tree fresh."""
+    copy = config_copy()
+    out = tmp_path / "generated"
+    shutil.copytree(REPO_ROOT / "generated", out)
+    copy.edit("tsc.toml", {"joint_kd": 0.5, "implementation": "generated", "solver.backend": "daqp",
+                           "solver.osqp.eps_abs": 1e-4})
+    pipeline.check(load_config(copy.directory), out)
+    copy.edit("tsc.toml", {"swing_foot.kp": 800.0})
+    with pytest.raises(pipeline.StaleError, match=r"changed input\(s\) config.tsc;"):
+        pipeline.check(load_config(copy.directory), out)
+
+
 def test_hand_edit_is_detected(tmp_path):
     out = tmp_path / "generated"
     shutil.copytree(REPO_ROOT / "generated", out)
@@ -67,12 +81,14 @@ def test_binding_rebuilds_when_generated_changes(tmp_path, config_copy, problems
     assert abs(second.u[0, 2] - first.u[0, 2]) > 10.0  # 4 kg heavier robot: more vertical force
 
 
-def test_runtime_binding_needs_no_casadi():
+def test_runtime_bindings_need_no_casadi():
     import subprocess
     import sys
 
     code = ("import sys; sys.modules['casadi'] = None; "
-            "from stepmpc.runtime.lmpc import LmpcSolver; s = LmpcSolver(); print(s.horizon)")
+            "from stepmpc.config import load_config; from stepmpc.model import RobotModel; "
+            "from stepmpc.runtime.lmpc import LmpcSolver; from stepmpc.runtime.tsc_generated import GeneratedTsc; "
+            "c = load_config(); s = LmpcSolver(); t = GeneratedTsc(RobotModel(c.robot), c.tsc); print(s.horizon, t.n)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == str(load_config().lmpc.horizon)
+    assert result.stdout.strip() == f"{load_config().lmpc.horizon} 36"

@@ -97,6 +97,8 @@ REFUSALS = [
                  id="tsc-unknown-solver-backend"),
     pytest.param("tsc.toml", {"solver.daqp.primal_tol": 0.0}, "solver.daqp.primal_tol", "> 0.0",
                  id="tsc-zero-daqp-tolerance"),
+    pytest.param("tsc.toml", {"implementation": "cuda"}, "implementation", "must be one of 'python', 'generated'",
+                 id="tsc-unknown-implementation"),
     pytest.param("estimator.toml", {"swing_foot_std": 0.001}, "swing_foot_std",
                  "must exceed stance_foot_std",
                  id="estimator-swing-foot-noise-below-stance-foot-noise"),

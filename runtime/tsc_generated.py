@@ -1,0 +1,130 @@
+"""The task-space controller as generated C: a thin ctypes binding to the library `stepmpc build`
+builds from generated/ (`stepmpc codegen`), with `TaskSpaceController`'s interface (no casadi and
+no Pinocchio here: the C computes the full-body terms itself).
+
+    tsc = GeneratedTsc(model, cfg)          # loads libstepmpc_tsc.so
+    result = tsc.solve(q, v, ref)           # TscReference -> TscResult, every control tick
+
+The QP is the one of `stepmpc.runtime.tsc` (eq. (14) of Ding et al. 2022, sec. III-A), from the
+same settings, solved by DAQP with the `[solver.daqp]` settings (config/tsc.toml), from the
+previous solve's active set, afresh when the equality rows change and after a failure; torques
+clipped to the effort limits. Buffers are bound once: `solve` packs the reference straight into the
+C workspace (`stepmpc.runtime.tsc_parameters.pack_reference`), makes one foreign call to fill and
+solve, and copies the results out of pre-bound arrays. Units SI; world frame x forward, y left, z
+up; q and v in Pinocchio's convention (`stepmpc.model`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import weakref
+from pathlib import Path
+
+import numpy as np
+
+from stepmpc.config.tsc import TscConfig, generated_settings_digest
+from stepmpc.lmpc_library import LibraryNotBuilt, current_library
+from stepmpc.model import SIDES, RobotModel
+from stepmpc.tsc_abi import constraint_blocks, decision_blocks, parameter_blocks, size
+
+from .tsc import TscReference, TscResult
+from .tsc_parameters import pack_reference
+from .tsc_solvers import DAQP_EXIT_FLAGS, QpStatus
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+# stepmpc_tsc_status (generated/include/stepmpc_tsc.h)
+SOLVED, INVALID_INPUT = 1, 3
+BACKEND = "daqp"  # the solver inside the generated TSC, as `QpStatus.backend` names it
+
+
+def _release(lib: ctypes.CDLL, workspace: ctypes.Array) -> None:
+    lib.stepmpc_tsc_free(ctypes.byref(workspace))
+
+
+class GeneratedTsc:
+    """The generated TSC for robot `model` and settings `cfg`, loaded from `library_path` or the
+    library built from the current generated tree (`stepmpc.lmpc_library.current_library`;
+    LibraryNotBuilt when it is missing or stale, does not load, or was generated from another
+    robot or other TSC settings than `model.robot` and `cfg`)."""
+
+    def __init__(self, model: RobotModel, cfg: TscConfig, library_path: Path | None = None):
+        self.library_path = Path(library_path) if library_path is not None else current_library(solver="tsc")
+        try:
+            lib = ctypes.CDLL(str(self.library_path))
+        except OSError as err:
+            raise LibraryNotBuilt(f"cannot load the TSC library {self.library_path}: {err}") from None
+        lib.stepmpc_tsc_dimension.restype = ctypes.c_int
+        lib.stepmpc_tsc_workspace_size.restype = ctypes.c_ulong
+        lib.stepmpc_tsc_offset.restype = ctypes.c_long
+        lib.stepmpc_tsc_offset.argtypes = [ctypes.c_int]
+        lib.stepmpc_tsc_settings_digest.restype = ctypes.c_char_p
+        nj = model.n_joints
+        self.nq, self.nv, self.n_joints, self.n_parameters, self.n, self.m = (
+            lib.stepmpc_tsc_dimension(i) for i in range(6))
+        expected = (model.nq, model.nv, nj, size(parameter_blocks(nj)), size(decision_blocks(nj)),
+                    size(constraint_blocks(nj)))
+        if (self.nq, self.nv, self.n_joints, self.n_parameters, self.n, self.m) != expected:
+            raise LibraryNotBuilt(f"{self.library_path} does not fit this robot and stepmpc.tsc_abi: "
+                                  "run `stepmpc codegen` and `stepmpc build`")
+        if lib.stepmpc_tsc_settings_digest().decode() != generated_settings_digest(model.robot, cfg):
+            raise LibraryNotBuilt(f"{self.library_path} was generated from another robot or other TSC settings "
+                                  "than the configuration's: run `stepmpc codegen` and `stepmpc build`")
+        self.model = model
+        self.cfg = cfg
+        self._lib = lib
+        self._ws = ctypes.create_string_buffer(lib.stepmpc_tsc_workspace_size())
+        base = ctypes.addressof(self._ws)
+        ws = ctypes.c_void_p(base)
+        if lib.stepmpc_tsc_init(ws) != 0:
+            raise MemoryError("stepmpc_tsc_init: out of memory")
+        weakref.finalize(self, _release, lib, self._ws)  # DAQP's workspace, allocated by init
+
+        def view(which: int, *shape: int) -> np.ndarray:
+            ptr = ctypes.cast(base + lib.stepmpc_tsc_offset(which), _DOUBLE_P)
+            return np.ctypeslib.as_array(ptr, shape=shape)
+
+        n, m = self.n, self.m
+        self._q, self._v, self._p = view(0, self.nq), view(1, self.nv), view(2, self.n_parameters)
+        self._qp = {"P": view(3, n, n), "f": view(4, n), "A": view(5, m, n), "l": view(6, m), "u": view(7, m),
+                    "tau_map": view(8, n, nj).T, "tau_offset": view(9, nj)}  # tau_map is column-major in C
+        self._z, self._tau, self._qdd, self._wrench = view(10, n), view(11, nj), view(12, self.nv), view(13, 12)
+        self._info = np.zeros(5)
+        info_ptr = self._info.ctypes.data_as(_DOUBLE_P)
+        self._solve = lambda: lib.stepmpc_tsc_solve(ws)
+        self._fill = lambda: lib.stepmpc_tsc_fill(ws)
+        self._get_info = lambda: lib.stepmpc_tsc_get_info(ws, info_ptr)
+        self.last_status = QpStatus.unsolved(BACKEND)
+
+    def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
+        """Solve the QP for state (q, v) (Pinocchio convention, q's quaternion of unit norm) and
+        the reference, as `TaskSpaceController.solve`: torques tau = H_a qdd + C_a - J_c,a^T w
+        (N m), clipped to the effort limits. ValueError for a reference without a swing target
+        for a foot not in contact, or inputs of wrong shape or not finite."""
+        self._load(q, v, ref)
+        self._solve()
+        self._get_info()
+        status, exitflag, iterations = (int(x) for x in self._info[:3])
+        if status == INVALID_INPUT:
+            text = "invalid input: the base quaternion is not of unit norm"
+        else:
+            text = DAQP_EXIT_FLAGS.get(exitflag, "unknown")
+        self.last_status = QpStatus(BACKEND, exitflag, text, status == SOLVED, iterations)
+        return TscResult(tau=self._tau.copy(), qdd=self._qdd.copy(),
+                         wrench={side: self._wrench[6 * i: 6 * i + 6].copy() for i, side in enumerate(SIDES)},
+                         ok=self.last_status.ok, status=text, iterations=iterations)
+
+    def qp_data(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> dict[str, np.ndarray]:
+        """The QP the C builds for (q, v, ref), without solving: P (n x n), f (n), A (m x n), l, u
+        (m; +-1e30 for no bound), tau_map (n_j x n), tau_offset (n_j)."""
+        self._load(q, v, ref)
+        if self._fill() != 0:
+            raise ValueError("TSC inputs refused by the C checks (the base quaternion is not of unit norm)")
+        return {name: value.copy() for name, value in self._qp.items()}
+
+    def _load(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> None:
+        for name, value, target in (("q", q, self._q), ("v", v, self._v)):
+            value = np.asarray(value, dtype=float)
+            if value.shape != target.shape or not np.isfinite(value).all():
+                raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {value.shape}")
+            target[:] = value
+        pack_reference(ref, out=self._p)
