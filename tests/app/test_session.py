@@ -55,6 +55,18 @@ def test_walks_forward_at_the_commanded_velocity(tmp_path):
     assert summary["steps"] >= 10
 
 
+def test_walks_with_the_generated_tsc(tmp_path, monkeypatch):
+    # The session hands the runtime the generated TSC's library as it does the LMPC's.
+    monkeypatch.setenv(OVERRIDES_ENV, json.dumps(['tsc.implementation="generated"']))
+    summary = run_session("walk", CONTROLLER, out_dir=tmp_path, duration=3.0, plots=False, progress=None)
+    assert summary["survived"] and summary["qp_failures"] == 0, summary
+    assert summary["steps"] >= 4
+    with np.load(tmp_path / "runtime.npz") as log:
+        meta = json.loads(str(log["meta"]))
+        assert meta["tsc_implementation"] == "generated" and meta["tsc_solver"] == "daqp"
+        assert (log["estimate/tsc_status"] == 1).all()  # DAQP's "optimal"
+
+
 def test_recovers_from_the_papers_push(tmp_path):
     summary = run_session("push", CONTROLLER, out_dir=tmp_path, duration=4.5, progress=None)
     assert summary["survived"] and summary["fall"] is None, summary
