@@ -1,7 +1,8 @@
 """`stepmpc bench tsc`: the TSC's QP (runtime/tsc.py, eq. 14) through its two solvers and a peer.
 
 The QPs are recorded from short in-process lockstep runs (the real `RuntimeNode` on
-`InProcessHardware`, the configured TSC solver in the loop), by default `walk` and `push`. Each
+`InProcessHardware`, the Python TSC with the configured solver in the loop, whatever `[tsc]
+implementation` says), by default `walk` and `push`. Each
 solver then solves each run's QPs in the run's order, from a fresh workspace per run and starting
 every solve from the previous one, as in the loop:
 
@@ -9,7 +10,13 @@ every solve from the previous one, as in the loop:
   daqp       DAQP as configured ([solver.daqp]): the TSC's own `DaqpSolver`;
   proxsuite  proxsuite's dense PROXQP, a peer: eps_abs 1e-8, infeasibility tests at 1e-12, warm
              started from the previous solution, the equality rows as its equalities (set up
-             again, cold, whenever they change: a contact change).
+             again, cold, whenever they change: a contact change);
+  generated  the generated TSC (`stepmpc.runtime.tsc_generated`, the library `stepmpc build`
+             builds, built first if stale): DAQP as configured, in C, on the loop's states and
+             references rather than its QPs (it builds the QP itself). Its time is the binding's
+             whole `solve` (packing the reference, the C's fill and solve, the results out);
+             `c_time_us` the C's fill and DAQP alone. Skipped, saying why, when generated/ was
+             made from other settings than the configuration's.
 
 Per solver: the time of each update + solve (us; for OSQP and DAQP their `solve` on the TSC's
 dense buffers, which includes OSQP's gathering of the pattern's values; for proxsuite its update
@@ -26,6 +33,7 @@ Timing is wall-clock on a shared machine: `--cpu` pins the process to one CPU; r
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import platform
@@ -35,6 +43,8 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from stepmpc.config import Config
+from stepmpc.lmpc_library import LibraryNotBuilt
 from stepmpc.runtime.node import RuntimeNode
 from stepmpc.runtime.tsc_solvers import DAQP_EQUALITY, QpStatus, make_solver
 from stepmpc.sim.emulator import Emulator
@@ -93,6 +103,7 @@ class Recording:
     scenario: str
     seconds: float
     qps: list[Qp]
+    states: list[tuple]  # (q, v, TscReference) of each QP, as the loop gave them to the TSC
     fall: str | None
     torque_rows: slice
     a_pattern: np.ndarray
@@ -100,17 +111,28 @@ class Recording:
 
 
 def record(config, scenario: str, seconds: float, strategy: str) -> Recording:
-    """The TSC QPs of `seconds` of `scenario` in lockstep under `strategy`, in order."""
+    """The TSC QPs of `seconds` of `scenario` in lockstep under `strategy`, in order, and the
+    states and references they came from."""
+    # The Python TSC, whose solver the recorder wraps, whichever implementation is configured.
+    config = Config({**config.sections, "tsc": dataclasses.replace(config.tsc, implementation="python")})
     emulator = Emulator(config, scenario)
     node = RuntimeNode(config, strategy, InProcessHardware(emulator, seconds))
     tsc = node.controller.tsc
     recorder = tsc.solver = RecordingSolver(tsc.solver)
+    states = []
+    solve = tsc.solve
+
+    def recording_solve(q, v, ref):
+        states.append((q.copy(), v.copy(), copy.deepcopy(ref)))
+        return solve(q, v, ref)
+
+    tsc.solve = recording_solve
     try:
         node.run()
     finally:
         node.close()
     fall = None if emulator.fall is None else f"{emulator.fall.reason} at {emulator.fall.time:.2f} s"
-    return Recording(scenario, seconds, recorder.qps, fall, tsc.rows_torque, tsc.a_pattern, tsc.p_pattern)
+    return Recording(scenario, seconds, recorder.qps, states, fall, tsc.rows_torque, tsc.a_pattern, tsc.p_pattern)
 
 
 def kkt_residuals(qp: Qp, z: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
@@ -205,6 +227,40 @@ def replay_proxsuite(recording: Recording) -> list[tuple[float, np.ndarray, QpSt
     return out
 
 
+def replay_generated(tsc, recording: Recording) -> tuple[list[tuple[float, np.ndarray, QpStatus]], list[float]]:
+    """(time us, z, status) of each QP of `recording` through the generated TSC `tsc` (fresh: no
+    solve yet) from the loop's states and references, and the C's own time of each (us)."""
+    out, c_times = [], []
+    for q, v, ref in recording.states:
+        start = time.perf_counter()
+        result = tsc.solve(q, v, ref)
+        elapsed = 1e6 * (time.perf_counter() - start)
+        z = np.concatenate([result.qdd, *result.wrench.values()])
+        out.append((elapsed, z, tsc.last_status))
+        c_times.append(1e6 * (tsc.last_fill_s + tsc.last_solve_s))
+    return out, c_times
+
+
+def generated_figures(config, recordings: list[Recording], references) -> dict:
+    """The generated TSC's figures (see the module docstring), or why they are missing."""
+    from stepmpc.codegen.build import shared_library
+    from stepmpc.model import RobotModel
+    from stepmpc.runtime.tsc_generated import GeneratedTsc
+
+    model = RobotModel(config.robot)
+    runs, c_times = [], []
+    try:
+        library = shared_library("native", solver="tsc")
+        for recording in recordings:
+            solved, times = replay_generated(GeneratedTsc(model, config.tsc, library), recording)
+            runs.append(solved)
+            c_times += times
+    except LibraryNotBuilt as err:
+        return {"skipped": str(err)}
+    return {"settings": dataclasses.asdict(config.tsc.solver.daqp), **summarise(runs, recordings, references),
+            "c_time_us": median_p99(c_times, digits=1)}
+
+
 def summarise(runs: list[list[tuple[float, np.ndarray, QpStatus]]], recordings: list[Recording],
               references: list[list[np.ndarray | None]]) -> dict:
     """One solver's figures over every run (see the module docstring)."""
@@ -250,6 +306,7 @@ def run(config, scenarios: list[str], seconds: float, strategy: str) -> dict:
                                              "eps_dual_inf": PROXSUITE_EPS_INFEASIBLE, "dense": True,
                                              "warm_start": "previous result"},
                                 **summarise(runs, recordings, references)}
+    solvers["generated"] = generated_figures(config, recordings, references)
     first = recordings[0].qps[0]
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {

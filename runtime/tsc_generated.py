@@ -94,6 +94,7 @@ class GeneratedTsc:
         self._fill = lambda: lib.stepmpc_tsc_fill(ws)
         self._get_info = lambda: lib.stepmpc_tsc_get_info(ws, info_ptr)
         self.last_status = QpStatus.unsolved(BACKEND)
+        self.last_fill_s = self.last_solve_s = 0.0  # the last solve's fill and DAQP times in C, s
 
     def solve(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> TscResult:
         """Solve the QP for state (q, v) (Pinocchio convention, q's quaternion of unit norm) and
@@ -104,6 +105,7 @@ class GeneratedTsc:
         self._solve()
         self._get_info()
         status, exitflag, iterations = (int(x) for x in self._info[:3])
+        self.last_fill_s, self.last_solve_s = float(self._info[3]), float(self._info[4])
         if status == INVALID_INPUT:
             text = "invalid input: the base quaternion is not of unit norm"
         else:
