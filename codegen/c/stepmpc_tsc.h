@@ -41,7 +41,8 @@ typedef enum {
     STEPMPC_TSC_UNSOLVED = 0,       /* no solve yet */
     STEPMPC_TSC_SOLVED = 1,         /* DAQP found the optimum: use tau */
     STEPMPC_TSC_FAILED = 2,         /* DAQP did not (infeasible, cycling, iteration limit, data
-                                       refused: see exitflag); the next solve starts afresh */
+                                       refused: see exitflag, 0 if ws has no solver: not
+                                       initialised); the next solve starts afresh */
     STEPMPC_TSC_INVALID_INPUT = 3   /* NaN/inf in q, v or p, or q's quaternion not of unit norm */
 } stepmpc_tsc_status;
 

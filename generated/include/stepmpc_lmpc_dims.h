@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 3663ea5eef1727ec158ed09b806f4bae83af545aa80f84f331fd0d06a273d0a8. */
+ * Input hash c19a4f7726051d071fb800bea7b69595908378b1e8308a2dd0499ef4bcfabce6. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -144,6 +144,11 @@ int stepmpc_tsc_solve(stepmpc_tsc_workspace *ws) {
     ws->iterations = 0;
     ws->exitflag = 0;
     ws->fill_time_s = ws->solve_time_s = 0.0;
+    if (!s) {  /* not initialised, or freed: no solver to run */
+        ws->status = STEPMPC_TSC_FAILED;
+        results_from_z(ws);
+        return ws->status;
+    }
     if (stepmpc_tsc_fill(ws) != 0) {
         ws->status = STEPMPC_TSC_INVALID_INPUT;
         results_from_z(ws);
