@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 8a5e62633e92b22cc245363a1f65aa070ff48fe6e7570a9b563787705d287901. */
+ * Input hash c19a4f7726051d071fb800bea7b69595908378b1e8308a2dd0499ef4bcfabce6. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
