@@ -4,8 +4,10 @@ Standing, it holds the CoM over the middle of both feet's support; a velocity co
 walking after a weight shift over the first stance foot (in double support, until the capture
 point reaches the periodic gait's lift-off offset); a capture point outside the feet's support (a
 push) starts a short reactive step at once. Walking, it advances the gait schedule to each
-touchdown and comes to stand at one when standing can hold the robot. At each touchdown the mean
-CoM velocity over the stride just ended trims the stride's velocity command. Units SI; world frame
+touchdown and comes to stand at one when standing can hold the robot; with `capture_timed_steps`
+each step is timed, as the reactive step is, by where the capture point runs (a departure from the
+paper's stance_duration / K). At each touchdown the mean CoM velocity over the stride just ended
+trims the stride's velocity command. Units SI; world frame
 x forward, y left, z up; offsets and velocities in the heading frame (the heading reference's yaw).
 """
 
@@ -86,6 +88,10 @@ class GaitSupervisor:
                 self._trim_velocity(tick)
                 if gait.mode == WALK:
                     self.lift_off = state.sole[gait.phase().swing].copy()
+                    if self.cfg.capture_timed_steps:  # else the paper's stance_duration / K
+                        gait.duration = self.capture_timed_duration(
+                            gait.phase().swing, state, tick.yaw_ref, gait.duration,
+                            min(self.cfg.reactive_step_min_duration, gait.duration), sagittal=False)
                 else:
                     self.stand_com = None
         if gait.mode == STAND and self.stand_com is None:
@@ -145,23 +151,38 @@ class GaitSupervisor:
             self.velocity_trim = np.clip(self.velocity_trim + self.cfg.velocity_trim_gain * error, -limit, limit)
 
     def _reactive_step_duration(self, swing: str, k: float, state: EstimatedState, yaw_ref: float) -> float:
-        """How long the step forced by a push lasts (s): the longest, between
-        reactive_step_min_duration / K and reactive_step_duration / K, whose capture-point step stays
-        within the stride limit's reach (forward, lateral_max; equal bounds give a fixed duration).
-        Standing on the other foot c, the capture point runs away from it as
-        xi(T) - c = (xi - c) exp(omega T) (3D LIPM), and the step lands the periodic gait's offset
-        w / (exp(omega T) + 1) beyond it sideways (`stepping.capture_point_step`); a longer step
-        needs a longer reach."""
-        cfg, limit, geometry = self.cfg, self.cfg.stride_limit, self.geometry
-        longest, shortest = cfg.reactive_step_duration / k, cfg.reactive_step_min_duration / k
+        """How long the step forced by a push from standing lasts (s): see `capture_timed_duration`,
+        between reactive_step_min_duration / K and reactive_step_duration / K."""
+        cfg = self.cfg
+        return self.capture_timed_duration(swing, state, yaw_ref, cfg.reactive_step_duration / k,
+                                           cfg.reactive_step_min_duration / k)
+
+    def capture_timed_duration(self, swing: str, state: EstimatedState, yaw_ref: float,
+                               longest: float, shortest: float, sagittal: bool = True) -> float:
+        """The longest step duration in [shortest, longest] (s) for which the capture point stays
+        catchable, else `shortest`. Standing on the other foot c, the capture point runs away from
+        it as xi(T) - c = (xi - c) exp(omega T) (3D LIPM). With d = xi_y - c_y toward the swing
+        foot's side (heading frame) and growth g = exp(omega T):
+        - the capture-point step, which lands the periodic gait's offset w / (g + 1) beyond it
+          sideways (`stepping.capture_point_step`), within reach: d g + w / (g + 1) <= lateral_max,
+          and, if `sagittal`, |xi_x - c_x| g <= forward. A longer step needs a longer reach;
+        - the capture point not beyond the stance foot's outer edge: d g >= -capture_margin. There
+          (a sideways push toward the stance foot) it runs outward where the swing foot cannot
+          follow without crossing, and only the next step, of the outer foot again, can catch it:
+          the sooner the better.
+        Walking steps are timed by the lateral terms only (`capture_timed_steps`): forward, a
+        shorter step after a push lost more than it caught (walking pushes of 28 N s)."""
+        limit, geometry = self.cfg.stride_limit, self.geometry
         stance = state.sole["right" if swing == "left" else "left"]
         omega = math.sqrt(GRAVITY / geometry.com_height)
         xi = capture_point(state.com, state.com_velocity, geometry.com_height)
-        away = np.abs(heading_matrix(yaw_ref).T @ (xi - stance[:2]))  # forward, lateral, m
+        away = heading_matrix(yaw_ref).T @ (xi - stance[:2])  # forward, lateral, m
+        toward_swing = away[1] if swing == "left" else -away[1]
         for duration in np.arange(longest, shortest, -REACTIVE_TIMING_STEP):
             growth = math.exp(omega * duration)
-            if (away[0] * growth <= limit.forward
-                    and away[1] * growth + geometry.step_width / (growth + 1.0) <= limit.lateral_max):
+            lateral = toward_swing * growth + geometry.step_width / (growth + 1.0)
+            if ((not sagittal or abs(away[0]) * growth <= limit.forward)
+                    and toward_swing * growth >= -self.cfg.capture_margin and lateral <= limit.lateral_max):
                 return float(duration)
         return shortest
 

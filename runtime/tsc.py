@@ -38,6 +38,7 @@ from stepmpc.line_foot import CONE_ROWS, CONTACT_ROWS, WRENCH, cone_bounds, line
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 from .tsc_solvers import DaqpSolver, OsqpSolver, QpStatus, make_solver
+
 _WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 

@@ -44,6 +44,9 @@ class GaitConfig:
                                                       doc="a step forced by a push from standing, at most"))
     reactive_step_min_duration: float = field(metadata=check(gt=0.05, le=1.5, unit="s",
                                                           doc="a step forced by a push, at least"))
+    capture_timed_steps: bool = field(metadata=check(
+        doc="time every walking step by the capture point's reach, as the reactive step (false: the paper's "
+            "stance_duration / K)"))
     swing_height: float = field(metadata=check(gt=0.0, le=0.3, unit="m", doc="swing clearance above the line"))
     touchdown_height: float = field(metadata=check(gt=0.0, le=0.05, unit="m",
                                                    doc="a late-swing sole this low counts as landed"))

@@ -32,6 +32,11 @@ class ConfigError(ValueError):
         self.reason = reason
         super().__init__(f"{source}: {key}: {reason}")
 
+    def __reduce__(self):
+        # Rebuilt from its three parts: a refusal raised in a worker process (campaigns) must
+        # reach the parent, where the default pickling (the message alone) fails to unpickle.
+        return type(self), (self.source, self.key, self.reason)
+
 
 def check(
     *,

@@ -214,3 +214,12 @@ def test_cli_set_reaches_the_environment_for_child_processes(monkeypatch, capsys
     assert main(["--set", "robot.foot.toe_length=0.11", "config", "show", "robot"]) == 0
     assert json.loads(capsys.readouterr().out)["robot"]["foot"]["toe_length"] == 0.11
     assert json.loads(os.environ[OVERRIDES_ENV]) == ["robot.foot.toe_length=0.11"]
+
+
+def test_a_refusal_crosses_a_process_boundary_whole():
+    # Campaign workers raise it in another process; it must unpickle with file, key and reason.
+    import pickle
+
+    error = pickle.loads(pickle.dumps(ConfigError("gait.toml", "stance_duration", "must be > 0.1 s (got 0)")))
+    assert (error.source, error.key, error.reason) == ("gait.toml", "stance_duration", "must be > 0.1 s (got 0)")
+    assert str(error) == "gait.toml: stance_duration: must be > 0.1 s (got 0)"

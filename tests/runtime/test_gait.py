@@ -140,3 +140,48 @@ def test_adaptive_gait_frequency_respects_rate_and_range(gait_cfg):
     for _ in range(2000):
         k = agf.update(0.01, np.zeros(3), np.zeros(3))
     assert abs(k - 1.0) < 1e-3  # and back to nominal
+
+
+def _supervisor_and_state(config, robot_model, com, com_velocity, left, right):
+    from stepmpc.runtime.counters import ControllerCounters
+    from stepmpc.runtime.estimator import EstimatedState
+    from stepmpc.runtime.geometry import StanceGeometry
+    from stepmpc.runtime.supervisor import GaitSupervisor
+
+    geometry = StanceGeometry.of(robot_model, config.robot.foot)
+    supervisor = GaitSupervisor(config.gait, config.robot.foot, geometry, GaitScheduler(config.gait),
+                                ControllerCounters(), lambda: None)
+    soles = {"left": np.array(left, float), "right": np.array(right, float)}
+    state = EstimatedState(q=np.zeros(25), v=np.zeros(24), rotation=np.eye(3), angular_velocity=np.zeros(3),
+                           com=np.array(com, float), com_velocity=np.array(com_velocity, float), sole=soles,
+                           sole_rotation={s: np.eye(3) for s in soles}, sole_velocity={s: np.zeros(3) for s in soles})
+    return supervisor, geometry, state
+
+
+def test_capture_timed_step_is_short_when_the_capture_point_runs_beyond_the_stance_foot(config, robot_model):
+    # Pushed left while walking: standing on the left foot, the capture point is 9 cm beyond it
+    # and runs outward; the right foot cannot follow it without crossing, so it steps at once.
+    supervisor, _, state = _supervisor_and_state(config, robot_model, [0.0, 0.18, 0.58], [0.5, 1.17, 0.0],
+                                                 [0.0, 0.38, 0.0], [-0.1, -0.13, 0.0])
+    assert supervisor.capture_timed_duration("right", state, 0.0, 0.3, 0.12, sagittal=False) == pytest.approx(0.12)
+    # Slowly, nearer the foot, the capture point stays inside it and within reach: the full step.
+    state.com[1], state.com_velocity[1] = 0.28, 0.1
+    assert supervisor.capture_timed_duration("right", state, 0.0, 0.3, 0.12, sagittal=False) == pytest.approx(0.3)
+
+
+def test_capture_timed_step_is_the_longest_that_keeps_the_step_within_reach(config, robot_model):
+    # Pushed left from standing: the left foot steps, the capture point running away from the
+    # right foot as exp(omega T); the longest step whose capture-point step stays within lateral_max.
+    supervisor, geometry, state = _supervisor_and_state(config, robot_model, [0.0, 0.0, 0.58], [0.0, 0.6, 0.0],
+                                                        [0.0, 0.12, 0.0], [0.0, -0.12, 0.0])
+    limit = config.gait.stride_limit
+    duration = supervisor.capture_timed_duration("left", state, 0.0, 0.2, 0.05)
+    omega = math.sqrt(GRAVITY / geometry.com_height)
+    xi = capture_point(state.com, state.com_velocity, geometry.com_height)
+
+    def reach(t):
+        growth = math.exp(omega * t)
+        return (xi[1] - state.sole["right"][1]) * growth + geometry.step_width / (growth + 1.0)
+
+    assert 0.05 < duration < 0.2
+    assert reach(duration) <= limit.lateral_max < reach(duration + 0.005)
