@@ -163,3 +163,17 @@ def test_lmpc_survives_the_papers_push_while_walking(config):
     assert not result.stats.disarmed_unhealthy
     velocity = result.mean_velocity(8.2, 8.9)
     assert abs(velocity[0] - 0.5) < 0.1, velocity  # back to the commanded velocity within 2 s
+
+
+@pytest.mark.parametrize("angle_deg, start", [(90.0, 6.15), (-90.0, 6.375)], ids=["left", "right"])
+def test_lmpc_survives_a_14_Ns_sideways_push_while_walking(config, angle_deg, start):
+    # Walking at 0.5 m/s, pushed sideways at the moments of the stride the paper's step timing
+    # (gait.capture_timed_steps = false) loses on seed 0: the capture point passes the outer
+    # stance foot, the inner foot cannot follow it without crossing, and the lateral velocity grew
+    # step after step to a fall. Timed by the capture point, the outer foot steps again at once.
+    assert config.gait.capture_timed_steps
+    result = run(config, pushed("default", start, 14.0, angle_deg), start + 2.6, strategy="lmpc")
+    assert result.fall is None, result.fall
+    assert not result.stats.disarmed_unhealthy
+    velocity = result.mean_velocity(start + 1.9, start + 2.6)
+    assert abs(velocity[0] - 0.5) < 0.15 and abs(velocity[1]) < 0.15, velocity  # back on command within 2 s
