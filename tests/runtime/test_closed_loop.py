@@ -145,8 +145,9 @@ def test_lmpc_recovers_from_a_20_Ns_sideways_push_standing(config, angle_deg):
     # for it (runtime/supervisor.py); at a fixed 0.2 s step every controller fell at 14 N s.
     # Survived with the TSC's OSQP as configured only: on the left push (seed 0) it fails for four
     # ticks at the push's end (1.186-1.192 s), the previous torques held; with the exact QP
-    # solution the robot falls at 2.3-3.0 s (DAQP: seeds 0-3, both sides; OSQP at max_iter 4000:
-    # seed 0, both sides).
+    # solution the robot fell at 2.3-3.0 s (DAQP: seeds 0-3, both sides; OSQP at max_iter 4000:
+    # seed 0, both sides) until the walking steps were capture-timed (gait.capture_timed_steps):
+    # with them DAQP survives it with no TSC failure on seeds 0-2.
     result = run(config, pushed("push", 1.0, 20.0, angle_deg), 3.2, strategy="lmpc")
     assert result.fall is None, result.fall
     assert not result.stats.disarmed_unhealthy
