@@ -9,8 +9,8 @@ The QP is the one of `stepmpc.runtime.tsc` (eq. (14) of Ding et al. 2022, sec. I
 same settings, solved by DAQP with the `[solver.daqp]` settings (config/tsc.toml), from the
 previous solve's active set, afresh when the equality rows change and after a failure; torques
 clipped to the effort limits. Buffers are bound once: `solve` packs the reference straight into the
-C workspace (`stepmpc.runtime.tsc_parameters.pack_reference`), makes one foreign call to fill and
-solve, and copies the results out of pre-bound arrays. Units SI; world frame x forward, y left, z
+C workspace (through the block views of a `stepmpc.runtime.tsc_parameters.ReferencePacker`), makes
+one foreign call to fill and solve, and copies the results out of pre-bound arrays. Units SI; world frame x forward, y left, z
 up; q and v in Pinocchio's convention (`stepmpc.model`).
 """
 
@@ -28,7 +28,7 @@ from stepmpc.model import SIDES, RobotModel
 from stepmpc.tsc_abi import constraint_blocks, decision_blocks, parameter_blocks, size
 
 from .tsc import TscReference, TscResult
-from .tsc_parameters import pack_reference
+from .tsc_parameters import ReferencePacker
 from .tsc_solvers import DAQP_EXIT_FLAGS, QpStatus
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -88,6 +88,8 @@ class GeneratedTsc:
         self._qp = {"P": view(3, n, n), "f": view(4, n), "A": view(5, m, n), "l": view(6, m), "u": view(7, m),
                     "tau_map": view(8, n, nj).T, "tau_offset": view(9, nj)}  # tau_map is column-major in C
         self._z, self._tau, self._qdd, self._wrench = view(10, n), view(11, nj), view(12, self.nv), view(13, 12)
+        self._packer = ReferencePacker(nj, out=self._p)
+        self._wrench_of = [(side, self._wrench[6 * i: 6 * i + 6]) for i, side in enumerate(SIDES)]
         self._info = np.zeros(5)
         info_ptr = self._info.ctypes.data_as(_DOUBLE_P)
         self._solve = lambda: lib.stepmpc_tsc_solve(ws)
@@ -104,16 +106,17 @@ class GeneratedTsc:
         self._load(q, v, ref)
         self._solve()
         self._get_info()
-        status, exitflag, iterations = (int(x) for x in self._info[:3])
-        self.last_fill_s, self.last_solve_s = float(self._info[3]), float(self._info[4])
+        info = self._info.tolist()  # Python floats: cheaper to read one by one than numpy scalars
+        status, exitflag, iterations = int(info[0]), int(info[1]), int(info[2])
+        self.last_fill_s, self.last_solve_s = info[3], info[4]
         if status == INVALID_INPUT:
             text = "invalid input: the base quaternion is not of unit norm"
         else:
             text = DAQP_EXIT_FLAGS.get(exitflag, "unknown")
         self.last_status = QpStatus(BACKEND, exitflag, text, status == SOLVED, iterations)
         return TscResult(tau=self._tau.copy(), qdd=self._qdd.copy(),
-                         wrench={side: self._wrench[6 * i: 6 * i + 6].copy() for i, side in enumerate(SIDES)},
-                         ok=self.last_status.ok, status=text, iterations=iterations)
+                         wrench={side: wrench.copy() for side, wrench in self._wrench_of},
+                         ok=status == SOLVED, status=text, iterations=iterations)
 
     def qp_data(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> dict[str, np.ndarray]:
         """The QP the C builds for (q, v, ref), without solving: P (n x n), f (n), A (m x n), l, u
@@ -125,8 +128,10 @@ class GeneratedTsc:
 
     def _load(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> None:
         for name, value, target in (("q", q, self._q), ("v", v, self._v)):
-            value = np.asarray(value, dtype=float)
-            if value.shape != target.shape or not np.isfinite(value).all():
-                raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {value.shape}")
+            shape = np.shape(value)
+            if shape != target.shape:
+                raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {shape}")
             target[:] = value
-        pack_reference(ref, out=self._p)
+            if not np.isfinite(target).all():
+                raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got non-finite ones")
+        self._packer.pack(ref)

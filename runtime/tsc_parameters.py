@@ -1,6 +1,10 @@
 """A `TscReference` packed into the TSC's parameter vector p (layout: `stepmpc.tsc_abi`), the
 input of the generated QP-data function (`stepmpc.codegen.tsc_formulation`). Units SI, world frame
 x forward, y left, z up, as in the reference.
+
+`ReferencePacker` binds one view per block of a parameter vector once (the generated TSC's: its C
+workspace), so that packing a reference each tick is one assignment per block, with no slicing,
+reshaping or intermediate arrays; `pack_reference` packs one reference into a new vector.
 """
 
 from __future__ import annotations
@@ -12,42 +16,74 @@ from stepmpc.runtime.tsc import TscReference
 from stepmpc.tsc_abi import parameter_blocks, size
 
 _UNREAD_ROTATION = np.eye(3)  # what a block the function does not read holds: finite, a rotation
+_UNREAD_VECTOR = np.zeros(3)
+_NO_WRENCH = np.zeros(6)
+# The blocks that are the same whichever feet stand, in the layout's order: the reference's
+# attribute of each has the block's name.
+_BODY_BLOCKS = ("com_position", "com_velocity", "com_acceleration", "torso_rotation", "torso_angular_velocity",
+                "torso_angular_acceleration", "joint_positions")
+
+
+class ReferencePacker:
+    """Packs references for a robot of `n_joints` actuated joints into `out` (a new vector if
+    None), through views of its blocks bound once, each of the block's shape (a rotation's
+    (3, 3) view is row-major, as the layout stores it)."""
+
+    def __init__(self, n_joints: int, out: np.ndarray | None = None):
+        blocks = parameter_blocks(n_joints)
+        self.out = np.empty(size(blocks)) if out is None else out
+        self._blocks = blocks
+        self._views = {name: self.out[block.slice].reshape(block.shape) for name, block in blocks.items()}
+        self._body = [(name, self._views[name]) for name in _BODY_BLOCKS]
+        self._feet = [(side, self._views[f"{side}_contact"], self._views[f"{side}_reference_wrench"],
+                       self._views[f"{side}_swing_position"], self._views[f"{side}_swing_velocity"],
+                       self._views[f"{side}_swing_acceleration"], self._views[f"{side}_swing_rotation"])
+                      for side in SIDES]
+
+    def pack(self, ref: TscReference) -> np.ndarray:
+        """The parameter vector of `ref`, validated: `out`, written in place.
+
+        A swing foot needs a swing target (ValueError otherwise, as `TaskSpaceController.solve`);
+        a stance foot without a reference wrench gets zeros, as the Python TSC's cost reads it.
+        Blocks the QP does not read for a foot (a stance foot's swing target) are packed as zeros
+        and the identity rotation. ValueError names the block of a wrong shape or a value that is
+        not finite."""
+        for name, view in self._body:
+            _put(name, view, getattr(ref, name))
+        for side, contact, wrench, position, velocity, acceleration, rotation in self._feet:
+            if ref.contact[side]:
+                contact[0] = 1.0
+                _put(f"{side}_reference_wrench", wrench, ref.wrench.get(side, _NO_WRENCH))
+                position[...] = velocity[...] = acceleration[...] = _UNREAD_VECTOR
+                rotation[...] = _UNREAD_ROTATION
+                continue
+            target = ref.swing.get(side)
+            if target is None:
+                raise ValueError(f"no swing target for foot {side!r}, which is not in contact")
+            contact[0] = 0.0
+            wrench[...] = _NO_WRENCH
+            _put(f"{side}_swing_position", position, target.position)
+            _put(f"{side}_swing_velocity", velocity, target.velocity)
+            _put(f"{side}_swing_acceleration", acceleration, target.acceleration)
+            _put(f"{side}_swing_rotation", rotation, target.rotation)
+        out = self.out
+        if not np.isfinite(out).all():
+            bad = [name for name, block in self._blocks.items() if not np.isfinite(out[block.slice]).all()]
+            raise ValueError(f"TSC parameter {', '.join(bad)}: not finite")
+        return out
+
+
+def _put(name: str, view: np.ndarray, value) -> None:
+    """view[...] = value, refusing a value of another shape (which numpy would broadcast)."""
+    shape = value.shape if isinstance(value, np.ndarray) else np.shape(value)
+    if shape != view.shape:
+        raise ValueError(f"TSC parameter {name}: shape {shape}, expected {view.shape}")
+    view[...] = value
 
 
 def pack_reference(ref: TscReference, out: np.ndarray | None = None) -> np.ndarray:
-    """The parameter vector of `ref`, validated; written into `out` if given.
-
-    A swing foot needs a swing target (ValueError otherwise, as `TaskSpaceController.solve`); a
-    stance foot without a reference wrench gets zeros, as the Python TSC's cost reads it. Blocks
-    the QP does not read for a foot (a stance foot's swing target) are packed as zeros and the
-    identity rotation. ValueError names the block of a wrong shape or a value that is not finite."""
+    """The parameter vector of `ref`, validated (see `ReferencePacker.pack`); written into `out`
+    if given."""
     if np.ndim(ref.joint_positions) != 1:
         raise ValueError(f"TSC parameter joint_positions: shape {np.shape(ref.joint_positions)}, expected (n_joints,)")
-    blocks = parameter_blocks(len(ref.joint_positions))
-    out = np.empty(size(blocks)) if out is None else out
-    values = {"com_position": ref.com_position, "com_velocity": ref.com_velocity,
-              "com_acceleration": ref.com_acceleration, "torso_rotation": ref.torso_rotation,
-              "torso_angular_velocity": ref.torso_angular_velocity,
-              "torso_angular_acceleration": ref.torso_angular_acceleration,
-              "joint_positions": ref.joint_positions}
-    for side in SIDES:
-        stance = bool(ref.contact[side])
-        if not stance and side not in ref.swing:
-            raise ValueError(f"no swing target for foot {side!r}, which is not in contact")
-        target = ref.swing.get(side) if not stance else None
-        values[f"{side}_contact"] = 1.0 if stance else 0.0
-        values[f"{side}_reference_wrench"] = ref.wrench.get(side, np.zeros(6)) if stance else np.zeros(6)
-        values[f"{side}_swing_position"] = target.position if target else np.zeros(3)
-        values[f"{side}_swing_velocity"] = target.velocity if target else np.zeros(3)
-        values[f"{side}_swing_acceleration"] = target.acceleration if target else np.zeros(3)
-        values[f"{side}_swing_rotation"] = target.rotation if target else _UNREAD_ROTATION
-    for name, block in blocks.items():
-        value = values[name]
-        shape = np.shape(value)
-        if shape != block.shape and not (shape == () and block.shape == (1,)):
-            raise ValueError(f"TSC parameter {name}: shape {shape}, expected {block.shape}")
-        out[block.slice] = np.ravel(value)
-    if not np.isfinite(out).all():
-        bad = [name for name, block in blocks.items() if not np.isfinite(out[block.slice]).all()]
-        raise ValueError(f"TSC parameter {', '.join(bad)}: not finite")
-    return out
+    return ReferencePacker(len(ref.joint_positions), out).pack(ref)
