@@ -30,15 +30,15 @@ previous torques are sent again. An LMPC solve that is not usable is counted
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from stepmpc.config import Config
 from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
-from stepmpc.model import GRAVITY, RobotModel, yaw_of
+from stepmpc.model import RobotModel, yaw_of
 
 from .agf import AdaptiveGaitFrequency
 from .counters import ControllerCounters
@@ -88,11 +88,14 @@ class Controller:
                                          self.stepping.new_walking_sequence)
         self.references = ReferenceBuilder(self.model, geometry, config.gait)
         self.k = 1.0
-        self._data = self.model.model.createData()
         self._last_seq: int | None = None
         self._last_time = 0.0
         self._last_command: JointCommand | None = None
         self._last_tau = np.zeros(self.model.n_joints)
+        n = self.model.n_joints
+        self._packet_shapes = ((n,), (n,), (4,), (3,), (3,))  # joints, joints, quaternion, IMU rates
+        self._zeros = np.zeros(n)  # the command's q_des and kp: torque and damping only
+        self._kd = np.full(n, self.tsc_cfg.joint_kd)
         self.yaw_ref: float | None = None  # heading reference, rad from world x: the commanded yaw rate integrated
         self.step_target: np.ndarray | None = None  # the swing sole's landing point of the last walking tick, m
         self.state: EstimatedState | None = None
@@ -110,16 +113,16 @@ class Controller:
     def _acceptable(self, sensor: SensorPacket) -> bool:
         if self._last_seq is not None and sensor.seq <= self._last_seq:
             return False
-        arrays = (sensor.joint_position, sensor.joint_velocity, sensor.imu_quat_xyzw,
-                  sensor.imu_angular_velocity, sensor.imu_linear_acceleration)
-        sizes = (self.model.n_joints, self.model.n_joints, 4, 3, 3)
-        values = [np.asarray(value) for value in arrays]
-        if any(value.shape != (size,) for value, size in zip(values, sizes)):
+        values = (np.asarray(sensor.joint_position), np.asarray(sensor.joint_velocity),
+                  np.asarray(sensor.imu_quat_xyzw), np.asarray(sensor.imu_angular_velocity),
+                  np.asarray(sensor.imu_linear_acceleration))
+        if tuple(value.shape for value in values) != self._packet_shapes:
             return False
-        # One finiteness check over all the fields (and the time) rather than one per field.
-        if not np.isfinite(np.concatenate(values + [np.array([sensor.hw_time])])).all():
+        # One finiteness check over all the fields rather than one per field.
+        if not (math.isfinite(sensor.hw_time) and np.isfinite(np.concatenate(values)).all()):
             return False
-        return bool(np.linalg.norm(sensor.imu_quat_xyzw) > 0.5)
+        quat = values[2]
+        return math.sqrt(quat.dot(quat)) > 0.5  # its norm, as np.linalg.norm takes it
 
     def step(self, sensor: SensorPacket, command: VelocityCommand) -> JointCommand:
         """One control tick: the joint command answering `sensor` under velocity `command`."""
@@ -128,14 +131,14 @@ class Controller:
             return self._last_command if self._last_command is not None else self._hold(sensor.seq)
         dt = 0.0 if self._last_seq is None else min(max(sensor.hw_time - self._last_time, 0.0), 0.05)
         self._last_seq, self._last_time = sensor.seq, sensor.hw_time
-        phase = self.gait.phase()
-        state = self.estimator.update(sensor, phase.contact, dt)
+        contact = self.gait.contact
+        state = self.estimator.update(sensor, contact, dt)
         self.state = state
-        self.terrain.update(sensor.hw_time, phase.contact, state.sole, state.sole_rotation)
+        self.terrain.update(sensor.hw_time, contact, state.sole, state.sole_rotation)
         if self.yaw_ref is None:
             self.yaw_ref = float(yaw_of(state.rotation))
         self.yaw_ref += command.yaw_rate * dt
-        k = self.k = self._gait_frequency(dt, sensor, state)
+        k = self.k = self._gait_frequency(dt, state)
         tick = Tick(sensor.hw_time, dt, k, state, command, self.yaw_ref, self.terrain.plane)
         phase = self.supervisor.update(tick, self.references.swing_target)
         if phase.mode == STAND:
@@ -153,9 +156,9 @@ class Controller:
         else:
             self.counters.qp_failures += 1
             qd_des = state.v[6:]
-        n = self.model.n_joints
-        self._last_command = JointCommand(seq=sensor.seq, tau_ff=self._last_tau.copy(), q_des=np.zeros(n),
-                                          qd_des=qd_des, kp=np.zeros(n), kd=np.full(n, self.tsc_cfg.joint_kd))
+        # A command is a value (the hardware may queue it): its own arrays, copies of the constant ones.
+        self._last_command = JointCommand(seq=sensor.seq, tau_ff=self._last_tau.copy(), q_des=self._zeros.copy(),
+                                          qd_des=qd_des, kp=self._zeros.copy(), kd=self._kd.copy())
         return self._last_command
 
     def _hold(self, seq: int) -> JointCommand:
@@ -163,8 +166,7 @@ class Controller:
         return JointCommand(seq=seq, tau_ff=np.zeros(n), q_des=np.zeros(n), qd_des=np.zeros(n), kp=np.zeros(n),
                             kd=np.zeros(n))
 
-    def _gait_frequency(self, dt: float, sensor: SensorPacket, state: EstimatedState) -> float:
-        """K of eq. (15) from the IMU's acceleration and the centroidal angular momentum."""
-        acc = state.rotation @ np.asarray(sensor.imu_linear_acceleration) - np.array([0.0, 0.0, GRAVITY])
-        momentum = pin.computeCentroidalMomentum(self.model.model, self._data, state.q, state.v).angular
-        return self.agf.update(dt, acc, momentum)
+    def _gait_frequency(self, dt: float, state: EstimatedState) -> float:
+        """K of eq. (15) from the IMU's acceleration (gravity removed) and the centroidal angular
+        momentum, both as the estimator has them."""
+        return self.agf.update(dt, state.base_acceleration, state.angular_momentum)

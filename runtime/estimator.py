@@ -23,11 +23,21 @@ slope, 14 cm per metre).
 
 Units SI; world frame x forward, y left, z up. The estimate is given in Pinocchio's convention
 (q, v; see `stepmpc.model`) and as whole-body CoM position and velocity.
+
+Per tick. The filter's state x and covariance P are updated in place, through views bound once
+(A x and A P A^T of the prediction are applied to the rows and columns that change), and the
+process noise is one vector per pattern of settled feet; the arithmetic is the same, operation
+for operation, as the plain formulas', so the estimate is too, to the bit. Matrix products are
+written `a.dot(b)`: the same BLAS call as `a @ b`, without the matmul ufunc's dispatch (about a
+microsecond a product on these small matrices). The kinematics of the estimated configuration run
+once (Pinocchio's CoM pass), and the CoM, the soles and the centroidal momentum are all read from
+that pass.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -47,7 +57,10 @@ class EstimatedState:
     q (25) and v (24) in Pinocchio's convention; `rotation` base -> world; `angular_velocity`
     of the torso in the world; `com`, `com_velocity` of the whole body; `sole` the sole point
     {F} position of each foot from the kinematics of the estimated base, `sole_velocity` its
-    velocity (m/s, world) and `sole_rotation` its orientation (sole -> world)."""
+    velocity (m/s, world) and `sole_rotation` its orientation (sole -> world);
+    `base_acceleration` the IMU's specific force in the world with gravity removed (m/s^2: the
+    torso's linear acceleration, the filter's input) and `angular_momentum` the centroidal
+    angular momentum k_G (N m s, world axes, about the CoM)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -58,11 +71,16 @@ class EstimatedState:
     sole: dict[str, np.ndarray]
     sole_rotation: dict[str, np.ndarray]
     sole_velocity: dict[str, np.ndarray]
+    base_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    angular_momentum: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def quat_to_rotation(quat_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion xyzw (normalised here)."""
-    x, y, z, w = np.asarray(quat_xyzw, float) / np.linalg.norm(quat_xyzw)
+    quat = np.asarray(quat_xyzw, float)
+    # The norm as np.linalg.norm takes it (sqrt of the dot product); the products below in Python
+    # floats, which are the same IEEE operations as numpy's scalars', without their overhead.
+    x, y, z, w = (quat / math.sqrt(quat.dot(quat))).tolist()
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -77,16 +95,25 @@ class StateEstimator:
         self.model = model
         self.cfg = cfg
         self._data = model.model.createData()
+        # x and P are only ever written in place: the views below stay theirs.
         self.x = np.zeros(N_STATE)
         self.P = np.eye(N_STATE)
         self.joint_velocity = np.zeros(model.n_joints)
         self.initialised = False
         self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
         self._soles = [model.feet[side].sole for side in SIDES]
-        self._leg_v = np.zeros(model.nv)  # v of the leg kinematics: base at rest, joints filled per tick
+        self._base_position, self._base_velocity = self.x[0:3], self.x[3:6]
+        self._position_rows, self._velocity_rows = self.P[0:3, :], self.P[3:6, :]
+        self._position_cols, self._velocity_cols = self.P[:, 0:3], self.P[:, 3:6]
+        self._diagonal = np.einsum("ii->i", self.P)  # a view of P's diagonal
+        self._covariance = np.empty((N_STATE, N_STATE))  # (I - K H) P, before symmetrising into P
+        # q and v of the leg kinematics: the base at the origin and at rest, the joints filled per tick.
+        self._leg_q = model.configuration(np.zeros(model.n_joints))
+        self._leg_v = np.zeros(model.nv)
         self._identity = np.eye(N_STATE)
         self._gravity = np.array([0.0, 0.0, GRAVITY])
         self._measurement: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._process_noise: dict[tuple[bool, ...], np.ndarray] = {}
 
     def _measurement_model(self, velocity_feet: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray]:
         """H and the measurement noise variances (m^2, (m/s)^2) for the feet that measure the base
@@ -109,20 +136,28 @@ class StateEstimator:
             self._measurement[velocity_feet] = (np.vstack(rows), np.diag(noise))
         return self._measurement[velocity_feet]
 
+    def _process_noise_rates(self, settled: tuple[bool, ...]) -> np.ndarray:
+        """The diagonal process noise per second ((m^2, (m/s)^2) / s) of x: base position, base
+        velocity (the acceleration noise), then per foot (SIDES order) the stance foot's small
+        noise once it has settled, else the swing foot's large one. Four patterns, built once each."""
+        if settled not in self._process_noise:
+            cfg = self.cfg
+            feet = [(cfg.stance_foot_std if foot_settled else cfg.swing_foot_std) ** 2 for foot_settled in settled]
+            self._process_noise[settled] = np.repeat([cfg.position_process_std ** 2, cfg.acceleration_std ** 2, *feet],
+                                                     3)
+        return self._process_noise[settled]
+
     def _leg_kinematics(self, joints: np.ndarray, joint_velocity: np.ndarray):
-        """Sole points relative to the base, in base axes: position (m) and velocity (m/s) due to
-        the joints."""
-        q = self.model.configuration(joints)
-        v = self._leg_v
+        """Sole points relative to the base, in base axes, per foot in SIDES order: position (m)
+        and velocity (m/s) due to the joints."""
+        q, v = self._leg_q, self._leg_v
+        q[7:] = joints
         v[6:] = joint_velocity
         model, data = self.model.model, self._data
         pin.forwardKinematics(model, data, q, v)
-        out = {}
-        for side, fid in zip(SIDES, self._soles):
-            # Only the two sole frames are read: update those, not every frame of the model.
-            position = pin.updateFramePlacement(model, data, fid).translation.copy()
-            out[side] = (position, pin.getFrameVelocity(model, data, fid, _WORLD).linear.copy())
-        return out
+        # Only the two sole frames are read: update those, not every frame of the model.
+        return [(pin.updateFramePlacement(model, data, fid).translation.copy(),
+                 pin.getFrameVelocity(model, data, fid, _WORLD).linear.copy()) for fid in self._soles]
 
     def reset(self, packet: SensorPacket) -> None:
         """Start from a standing robot at rest: the world origin under the base (x = y = 0), the
@@ -131,13 +166,12 @@ class StateEstimator:
         q = self.model.configuration(packet.joint_position, base_quat_xyzw=pin.Quaternion(rot).coeffs())
         lowest = min(p[2] for p in self.model.contact_points_in_world(q).values())
         legs = self._leg_kinematics(packet.joint_position, np.zeros(self.model.n_joints))
-        rel = {side: rot @ legs[side][0] for side in SIDES}
         base = np.array([0.0, 0.0, -lowest])
         self.x[:] = 0.0
         self.x[0:3] = base
-        for i, side in enumerate(SIDES):
-            self.x[6 + 3 * i:9 + 3 * i] = base + rel[side]
-        self.P = np.diag([1e-4] * 3 + [1e-4] * 3 + [1e-4] * 6)
+        for i, (position, _) in enumerate(legs):
+            self.x[6 + 3 * i:9 + 3 * i] = base + rot @ position
+        self.P[...] = np.diag([1e-4] * 3 + [1e-4] * 3 + [1e-4] * 6)
         self.joint_velocity = np.array(packet.joint_velocity, float)
         self.initialised = True
 
@@ -146,11 +180,12 @@ class StateEstimator:
         if not self.initialised:
             self.reset(packet)
         cfg = self.cfg
+        stance_time = self.stance_time
         for side in SIDES:
-            self.stance_time[side] = self.stance_time[side] + dt if contact[side] else 0.0
+            stance_time[side] = stance_time[side] + dt if contact[side] else 0.0
         rot = quat_to_rotation(packet.imu_quat_xyzw)
         omega_body = np.asarray(packet.imu_angular_velocity, float)
-        omega = rot @ omega_body
+        omega = rot.dot(omega_body)
         alpha = min(1.0, dt * 2.0 * np.pi * cfg.joint_velocity_cutoff)
         self.joint_velocity += alpha * (np.asarray(packet.joint_velocity) - self.joint_velocity)
         joints = np.asarray(packet.joint_position, float)
@@ -159,63 +194,64 @@ class StateEstimator:
         # x <- A x + b with A = [[I, dt I], [0, I]] on the base block, identity on the feet.
         # A is applied in place (only the base-position rows and columns change): the same
         # products as A x and A P A^T, without building A.
-        acc = rot @ np.asarray(packet.imu_linear_acceleration, float) - self._gravity
+        acc = rot.dot(np.asarray(packet.imu_linear_acceleration, float)) - self._gravity
         x, p = self.x, self.P
-        x[0:3] += dt * x[3:6]
-        x[0:3] += 0.5 * dt * dt * acc
-        x[3:6] += dt * acc
-        p[0:3, :] += dt * p[3:6, :]
-        p[:, 0:3] += dt * p[:, 3:6]
-        diag = np.einsum("ii->i", p)  # a view of P's diagonal: add the process noise in place
-        diag[0:3] += cfg.position_process_std ** 2 * dt
-        diag[3:6] += cfg.acceleration_std ** 2 * dt
-        settled = [contact[side] and self.stance_time[side] >= cfg.touchdown_settle_time for side in SIDES]
-        for i, foot_settled in enumerate(settled):
-            # A foot that has just touched down still settles (rolls flat, sinks in): it follows the
-            # kinematics freely until it has, else each step would hold it where it first touched.
-            std = cfg.stance_foot_std if foot_settled else cfg.swing_foot_std
-            diag[6 + 3 * i:9 + 3 * i] += std ** 2 * dt
+        self._base_position += dt * self._base_velocity
+        self._base_position += 0.5 * dt * dt * acc
+        self._base_velocity += dt * acc
+        self._position_rows += dt * self._velocity_rows
+        self._position_cols += dt * self._velocity_cols
+        settled = tuple(contact[side] and stance_time[side] >= cfg.touchdown_settle_time for side in SIDES)
+        # A foot that has just touched down still settles (rolls flat, sinks in): it follows the
+        # kinematics freely until it has (the swing foot's noise), else each step would hold it
+        # where it first touched.
+        self._diagonal += self._process_noise_rates(settled) * dt
 
         # Measure: leg kinematics of every foot (swing feet only loosely), stance-foot velocity.
         # A foot that has just touched down may still slide or settle: only a settled stance
         # foot measures the base velocity.
         legs = self._leg_kinematics(joints, self.joint_velocity)
-        h, noise = self._measurement_model(tuple(settled))
+        h, noise = self._measurement_model(settled)
         values = []
-        for side, foot_settled in zip(SIDES, settled):
-            rel, rel_vel = legs[side]
-            rel_w = rot @ rel
+        for (rel, rel_vel), foot_settled in zip(legs, settled):
+            rel_w = rot.dot(rel)
             values.append(rel_w)
             if foot_settled:
-                values.append(_cross(omega, rel_w) + rot @ rel_vel)
+                values.append(_cross(omega, rel_w) + rot.dot(rel_vel))
         z = np.concatenate(values)
-        hp = h @ p
-        s = hp @ h.T + noise
+        hp = h.dot(p)
+        s = hp.dot(h.T) + noise
         gain = np.linalg.solve(s, hp).T
-        self.x = x + gain @ (z - h @ x)
-        p = (self._identity - gain @ h) @ p
-        self.P = 0.5 * (p + p.T)
-        return self._state(rot, omega_body, omega, joints)
+        x += gain.dot(z - h.dot(x))
+        covariance = (self._identity - gain.dot(h)).dot(p, out=self._covariance)
+        np.add(covariance, covariance.T, out=p)  # P = (P + P^T) / 2: symmetric against rounding
+        p *= 0.5
+        return self._state(rot, omega_body, omega, acc, joints)
 
-    def _state(self, rot: np.ndarray, omega_body: np.ndarray, omega: np.ndarray, joints: np.ndarray) -> EstimatedState:
+    def _state(self, rot: np.ndarray, omega_body: np.ndarray, omega: np.ndarray, acc: np.ndarray,
+               joints: np.ndarray) -> EstimatedState:
         quat = pin.Quaternion(rot).coeffs()  # xyzw
-        q = self.model.configuration(joints, self.x[0:3], quat)
-        v = np.concatenate([rot.T @ self.x[3:6], omega_body, self.joint_velocity])
+        q = np.concatenate([self.x[0:3], quat, joints])  # `RobotModel.configuration`'s layout
+        v = np.concatenate([rot.T.dot(self.x[3:6]), omega_body, self.joint_velocity])
         model, data = self.model.model, self._data
+        # One kinematics pass (positions and velocities) for everything below.
         com = pin.centerOfMass(model, data, q, v).copy()
+        com_velocity = data.vcom[0].copy()  # before the momentum below writes vcom again
         sole, sole_rotation, sole_velocity = {}, {}, {}
         for side, fid in zip(SIDES, self._soles):
             placement = pin.updateFramePlacement(model, data, fid)
             sole[side] = placement.translation.copy()
             sole_rotation[side] = placement.rotation.copy()
             sole_velocity[side] = pin.getFrameVelocity(model, data, fid, _WORLD).linear.copy()
-        return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com,
-                              com_velocity=data.vcom[0].copy(), sole=sole, sole_rotation=sole_rotation,
-                              sole_velocity=sole_velocity)
+        momentum = pin.computeCentroidalMomentum(model, data).angular.copy()  # on the pass above
+        return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com, com_velocity=com_velocity,
+                              sole=sole, sole_rotation=sole_rotation, sole_velocity=sole_velocity,
+                              base_acceleration=acc, angular_momentum=momentum)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors: np.cross's products and differences, without its overhead."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
+    """a x b of two 3-vectors: np.cross's products and differences, in Python floats, without its
+    overhead."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

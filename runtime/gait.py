@@ -49,6 +49,11 @@ class GaitPhase:
         return max(0.0, self.duration - self.elapsed) if self.mode == WALK else 0.0
 
 
+# The feet in contact: standing, and walking on each stance foot (shared by the phases: read only).
+_BOTH_FEET = {side: True for side in SIDES}
+_SINGLE_SUPPORT = {stance: {stance: True, other(stance): False} for stance in SIDES}
+
+
 class GaitScheduler:
     def __init__(self, cfg: GaitConfig):
         self.cfg = cfg
@@ -60,10 +65,19 @@ class GaitScheduler:
 
     def phase(self) -> GaitPhase:
         if self.mode == STAND:
-            return GaitPhase(STAND, None, None, 0.0, self.duration, {s: True for s in SIDES})
-        swing = other(self.stance)
-        return GaitPhase(WALK, self.stance, swing, self.elapsed, self.duration,
-                         {self.stance: True, swing: False})
+            return GaitPhase(STAND, None, None, 0.0, self.duration, _BOTH_FEET)
+        return GaitPhase(WALK, self.stance, other(self.stance), self.elapsed, self.duration,
+                         _SINGLE_SUPPORT[self.stance])
+
+    @property
+    def contact(self) -> dict[str, bool]:
+        """The feet in contact now (read only), as `phase().contact`."""
+        return _BOTH_FEET if self.mode == STAND else _SINGLE_SUPPORT[self.stance]
+
+    @property
+    def swing(self) -> str | None:
+        """The swing foot while walking, as `phase().swing`; None standing."""
+        return None if self.mode == STAND else other(self.stance)
 
     def start_walking(self, first_swing: str, k: float, duration: float | None = None) -> None:
         """Lift `first_swing` now; the other foot stands. The step lasts stance_duration / k, or

@@ -74,8 +74,10 @@ class LmpcStepping:
         # The SRB model knows no legs: a step across the stance foot is clamped back (the stride
         # limit's lateral_min), as are steps beyond the stride limit.
         stance_xy, rot = tick.state.sole[phase.stance][:2], heading_matrix(tick.yaw_ref)
-        step = clamp_stride(rot.T @ (self.planner.plan.step1[:2] - stance_xy), phase.swing, self.gait_cfg.stride_limit)
-        return StepPlan(tick.plane.point_at(stance_xy + rot @ step), sample)
+        # `.dot`: the BLAS products of `@`, without the matmul ufunc's overhead (per tick)
+        step = clamp_stride(rot.T.dot(self.planner.plan.step1[:2] - stance_xy), phase.swing,
+                            self.gait_cfg.stride_limit)
+        return StepPlan(tick.plane.point_at(stance_xy + rot.dot(step)), sample)
 
     def _linearisation_wrench(self, now: float) -> np.ndarray:
         """u_t of eqs. (5)-(7) (N, N m; world, about the stance sole): the last plan's wrench now,

@@ -39,14 +39,21 @@ from .terrain import TerrainPlane
 @dataclass
 class PlanSample:
     """The plan at one instant: CoM position, velocity (m, m/s), acceleration (m/s^2), torso
-    rotation (base -> world) and angular velocity (rad/s), stance wrench u (world, about c)."""
+    roll-pitch-yaw Theta (rad, the LMPC's) and angular velocity (rad/s), stance wrench u (world,
+    about c)."""
 
     com: np.ndarray
     com_velocity: np.ndarray
     com_acceleration: np.ndarray
-    torso_rotation: np.ndarray
+    torso_rpy: np.ndarray
     torso_angular_velocity: np.ndarray
     wrench: np.ndarray
+
+    @property
+    def torso_rotation(self) -> np.ndarray:
+        """The torso's rotation (base -> world) of `torso_rpy`; computed when read (the
+        references keep the torso level and do not, every tick)."""
+        return pin.rpy.rpyToMatrix(self.torso_rpy)
 
 
 def lipm_reference(com, com_velocity, stance, eta, ts: float, steps, height: float):
@@ -83,6 +90,7 @@ class LmpcPlanner:
         self.plan_ts = cfg.nominal_ts
         self.plan_stance = np.zeros(3)
         self.cold_start = False  # the solver starts cold anyway
+        self._gravity = np.array([0.0, 0.0, -GRAVITY])  # m/s^2, world
 
     def reset(self) -> None:
         """Forget the plan (a new walking sequence begins); the next solve starts cold."""
@@ -135,9 +143,9 @@ class LmpcPlanner:
         frac = min(tau - k, 1.0)
         x = (1.0 - frac) * self.plan.x[k] + frac * self.plan.x[k + 1]
         u = self.plan.u[k]
-        acc = u[:3] / self.mass + np.array([0.0, 0.0, -GRAVITY])
-        return PlanSample(com=x[0:3], com_velocity=x[6:9], com_acceleration=acc,
-                          torso_rotation=pin.rpy.rpyToMatrix(x[3:6]), torso_angular_velocity=x[9:12], wrench=u.copy())
+        acc = u[:3] / self.mass + self._gravity
+        return PlanSample(com=x[0:3], com_velocity=x[6:9], com_acceleration=acc, torso_rpy=x[3:6],
+                          torso_angular_velocity=x[9:12], wrench=u.copy())
 
 
 def nominal_steps(first: np.ndarray, swing_side: str, yaw: float, velocity_heading, step_time: float,

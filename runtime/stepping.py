@@ -49,17 +49,25 @@ def capture_point_step(com: np.ndarray, com_velocity: np.ndarray, stance: np.nda
     """Target of the swing foot's sole (x, y in the world, m) from the capture point predicted at
     touchdown (see module docstring). `velocity_heading` is the commanded (forward, lateral)
     velocity in m/s; `limit` None gives cp-unbounded."""
-    height = max(float(com[2] - stance[2]), 0.2)
+    # Per tick: the 2-vector arithmetic in Python floats, the same operations as the vector
+    # formulas in the comments; the rotations are numpy's (BLAS) products.
+    px, py, pz = np.asarray(com, float).tolist()
+    vx, vy = np.asarray(com_velocity, float)[:2].tolist()
+    cx, cy, cz = np.asarray(stance, float).tolist()
+    height = max(pz - cz, 0.2)
     omega = math.sqrt(GRAVITY / height)
-    xi = capture_point(com, com_velocity, height)
-    c = np.asarray(stance, float)[:2]
-    xi_td = c + (xi - c) * math.exp(omega * max(time_to_touchdown, 0.0))
+    growth = math.exp(omega * max(time_to_touchdown, 0.0))
+    # xi_td = c + (xi - c) exp(omega t), xi = p + v / omega (`capture_point`)
+    xi_td = np.array([cx + (px + vx / omega - cx) * growth, cy + (py + vy / omega - cy) * growth])
     e = math.exp(omega * step_time)
     sign = 1.0 if swing_side == "left" else -1.0
-    stride = np.asarray(velocity_heading, float) * step_time
-    offset_heading = -stride / (e - 1.0) + np.array([0.0, sign * step_width / (e + 1.0)])
+    sx, sy = (np.asarray(velocity_heading, float) * step_time).tolist()  # the commanded stride
+    # offset = -stride / (E - 1) + (0, sign w / (E + 1)); the "+ 0.0" as the vector sum has it
+    # (a zero stride gives +0, not -0).
+    offset_heading = np.array([-sx / (e - 1.0) + 0.0, -sy / (e - 1.0) + sign * step_width / (e + 1.0)])
     rot = heading_matrix(yaw)
-    target = xi_td + rot @ offset_heading
+    target = xi_td + rot.dot(offset_heading)  # `.dot`: the BLAS product of `@`, without the matmul ufunc's overhead
     if limit is None:
         return target
-    return c + rot @ clamp_stride(rot.T @ (target - c), swing_side, limit)
+    c = np.array([cx, cy])
+    return c + rot.dot(clamp_stride(rot.T.dot(target - c), swing_side, limit))

@@ -73,7 +73,7 @@ class GaitSupervisor:
                 self.shift_side = None
                 self.stand_com = None
         else:
-            swing = gait.phase().swing
+            swing = gait.swing
             # Walk-to-stand at a touchdown once standing can hold the robot: no command, and the
             # capture point inside the support of both feet (with the landing foot down); and the
             # feet side by side, as a standing start has them: standing keeps the feet where they

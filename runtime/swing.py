@@ -10,9 +10,15 @@ touchdown: a trough) the target keeps descending at a fixed speed until contact.
 on the terrain plane the controller estimates (Ding et al. 2022, sec. IV-C), yawed to the planned
 heading and pitched with the plane along it, so that heel and toe touch together.
 Units SI, world frame.
+
+Per tick the target is computed in Python floats, component by component: the same IEEE
+operations, in the same order, as the vector formulas in the comments, without numpy's overhead
+per operation on 3-vectors.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -32,7 +38,7 @@ def _bump(s: float) -> tuple[float, float, float]:
 
 def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation about the world z axis by yaw (rad)."""
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -41,9 +47,9 @@ def landing_rotation(yaw: float, plane: TerrainPlane) -> np.ndarray:
     pitched toe-up by the plane's slope along the heading; the foot's y axis stays level (the
     terrain varies along the sagittal plane only, as `TerrainPlane` assumes)."""
     slope = plane.slope_along(yaw)
-    c, s = np.cos(slope), np.sin(slope)
+    c, s = math.cos(slope), math.sin(slope)
     pitch = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])  # about y by -slope: toe up when uphill
-    return yaw_rotation(yaw) @ pitch
+    return yaw_rotation(yaw).dot(pitch)  # the BLAS product of `@`, without the matmul ufunc's overhead
 
 
 def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, plane: TerrainPlane, elapsed: float,
@@ -51,19 +57,23 @@ def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, 
     """Sole target `elapsed` s into a swing of `duration` s from `lift_off` to `landing` (m, world;
     landing on `plane`), at mid-swing `height` m above the higher of the two; after `duration`,
     lowering at `descent_speed` m/s."""
-    lift_off, landing = np.asarray(lift_off, float), np.asarray(landing, float)
     rotation = landing_rotation(landing_yaw, plane)
+    x1, y1, z1 = np.asarray(landing, float).tolist()
     if elapsed >= duration:
         late = elapsed - duration
-        position = landing - np.array([0.0, 0.0, descent_speed * late])
+        position = np.array([x1, y1, z1 - descent_speed * late])
         return FootTarget(position=position, velocity=np.array([0.0, 0.0, -descent_speed]), rotation=rotation)
+    x0, y0, z0 = np.asarray(lift_off, float).tolist()
     s = max(0.0, elapsed / duration)
     b, db, ddb = _blend(s)
     h, dh, ddh = _bump(s)
-    delta = landing - lift_off
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0  # delta = landing - lift_off
     # At s = 1/2 the blend is half-way and the bump is 1: max(z0, z1) + height needs this bump.
-    up = np.array([0.0, 0.0, height + 0.5 * abs(delta[2])])
-    position = lift_off + b * delta + h * up
-    velocity = (db * delta + dh * up) / duration
-    acceleration = (ddb * delta + ddh * up) / duration**2
+    up = height + 0.5 * abs(dz)  # the bump's vertical amplitude: up = (0, 0, up)
+    # position = lift_off + b delta + h up, velocity = (db delta + dh up) / T, acceleration =
+    # (ddb delta + ddh up) / T^2; up has no horizontal part.
+    position = np.array([x0 + b * dx, y0 + b * dy, z0 + b * dz + h * up])
+    velocity = np.array([db * dx / duration, db * dy / duration, (db * dz + dh * up) / duration])
+    t2 = duration**2
+    acceleration = np.array([ddb * dx / t2, ddb * dy / t2, (ddb * dz + ddh * up) / t2])
     return FootTarget(position=position, velocity=velocity, acceleration=acceleration, rotation=rotation)

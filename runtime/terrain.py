@@ -13,6 +13,7 @@ Units SI; world frame x forward, y left, z up.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,7 @@ class TerrainPlane:
         """The plane's slope along the horizontal direction `heading` (rad from world x), rad,
         positive uphill."""
         nx, ny, nz = self.normal
-        return float(-np.arctan2(nx * np.cos(heading) + ny * np.sin(heading), nz))
+        return float(-np.arctan2(nx * math.cos(heading) + ny * math.sin(heading), nz))
 
 
 FLAT = TerrainPlane((0.0, 0.0, 1.0), 0.0)

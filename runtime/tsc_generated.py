@@ -85,6 +85,11 @@ class GeneratedTsc:
 
         n, m = self.n, self.m
         self._q, self._v, self._p = view(0, self.nq), view(1, self.nv), view(2, self.n_parameters)
+        # q, v and p follow one another in the workspace (stepmpc_tsc.h): one view checks all three.
+        if (lib.stepmpc_tsc_offset(1) - lib.stepmpc_tsc_offset(0) != 8 * self.nq
+                or lib.stepmpc_tsc_offset(2) - lib.stepmpc_tsc_offset(1) != 8 * self.nv):
+            raise LibraryNotBuilt(f"{self.library_path}: q, v and p are not contiguous in the workspace")
+        self._inputs = view(0, self.nq + self.nv + self.n_parameters)
         self._qp = {"P": view(3, n, n), "f": view(4, n), "A": view(5, m, n), "l": view(6, m), "u": view(7, m),
                     "tau_map": view(8, n, nj).T, "tau_offset": view(9, nj)}  # tau_map is column-major in C
         self._z, self._tau, self._qdd, self._wrench = view(10, n), view(11, nj), view(12, self.nv), view(13, 12)
@@ -127,11 +132,17 @@ class GeneratedTsc:
         return {name: value.copy() for name, value in self._qp.items()}
 
     def _load(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> None:
-        for name, value, target in (("q", q, self._q), ("v", v, self._v)):
+        """Write q, v and the reference into the workspace; ValueError for a wrong shape or a
+        value that is not finite, naming it."""
+        targets = (("q", self._q), ("v", self._v))
+        for (name, target), value in zip(targets, (q, v)):
             shape = np.shape(value)
             if shape != target.shape:
                 raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {shape}")
             target[:] = value
-            if not np.isfinite(target).all():
-                raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got non-finite ones")
-        self._packer.pack(ref)
+        self._packer.write(ref)
+        if not np.isfinite(self._inputs).all():  # the common case in one call; then say which
+            for name, target in targets:
+                if not np.isfinite(target).all():
+                    raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got non-finite ones")
+            self._packer.check_finite()

@@ -41,13 +41,19 @@ class ReferencePacker:
                       for side in SIDES]
 
     def pack(self, ref: TscReference) -> np.ndarray:
-        """The parameter vector of `ref`, validated: `out`, written in place.
+        """The parameter vector of `ref`, validated: `out`, written in place (`write`, then
+        `check_finite`)."""
+        self.write(ref)
+        self.check_finite()
+        return self.out
+
+    def write(self, ref: TscReference) -> None:
+        """Write `ref` into `out`, its finiteness not checked.
 
         A swing foot needs a swing target (ValueError otherwise, as `TaskSpaceController.solve`);
         a stance foot without a reference wrench gets zeros, as the Python TSC's cost reads it.
         Blocks the QP does not read for a foot (a stance foot's swing target) are packed as zeros
-        and the identity rotation. ValueError names the block of a wrong shape or a value that is
-        not finite."""
+        and the identity rotation. ValueError names the block of a wrong shape."""
         for name, view in self._body:
             _put(name, view, getattr(ref, name))
         for side, contact, wrench, position, velocity, acceleration, rotation in self._feet:
@@ -66,11 +72,13 @@ class ReferencePacker:
             _put(f"{side}_swing_velocity", velocity, target.velocity)
             _put(f"{side}_swing_acceleration", acceleration, target.acceleration)
             _put(f"{side}_swing_rotation", rotation, target.rotation)
+
+    def check_finite(self) -> None:
+        """ValueError naming the blocks of `out` that hold a value that is not finite."""
         out = self.out
         if not np.isfinite(out).all():
             bad = [name for name, block in self._blocks.items() if not np.isfinite(out[block.slice]).all()]
             raise ValueError(f"TSC parameter {', '.join(bad)}: not finite")
-        return out
 
 
 def _put(name: str, view: np.ndarray, value) -> None:
