@@ -24,8 +24,9 @@ class AdaptiveGaitFrequency:
         """Advance K by dt (s) given the CoM acceleration (m/s^2) and the centroidal angular
         momentum (N m s), both world frame; returns K."""
         c = self.cfg
-        rate = (c.c_k * (1.0 - self.k) + c.c_acc * float(np.dot(com_acceleration, com_acceleration))
-                - c.c_momentum * float(np.dot(angular_momentum, angular_momentum)))
+        # |a|^2 as np.dot takes it (the same BLAS dot), through the arrays' own method: cheaper per tick.
+        acc, momentum = np.asarray(com_acceleration, float), np.asarray(angular_momentum, float)
+        rate = c.c_k * (1.0 - self.k) + c.c_acc * float(acc.dot(acc)) - c.c_momentum * float(momentum.dot(momentum))
         rate = min(max(rate, c.rate_min), c.rate_max)
         self.k = min(max(self.k + rate * dt, c.k_min), c.k_max)
         return self.k

@@ -102,6 +102,7 @@ class LmpcStepping:
                     raise finished.error  # bad parameters: a bug, as in the synchronous solve
                 state_time, stance, sequence = finished.tag
                 self.counters.lmpc_solve_us.append(finished.solve_us)
+                self.counters.lmpc_solve_at.append(state_time)
                 if sequence == self._walk_sequence:  # else: solved for a walk that has ended, not a plan
                     self._took_plan(self.planner.adopt(finished.solution, finished.params, state_time), stance)
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
@@ -124,6 +125,7 @@ class LmpcStepping:
                 start = time.perf_counter_ns()
                 solution = planner.solve(params, now)
                 self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
+                self.counters.lmpc_solve_at.append(now)
                 self._took_plan(solution, phase.stance)
         if self._planned_stance != phase.stance:
             return None
