@@ -4,7 +4,8 @@ The session picks a free loopback endpoint, starts `stepmpc sim` (listening ther
 `stepmpc runtime` (connecting there), shows progress from the emulator's tools-only ground-truth
 key, and stops both cleanly: when the emulator ends the scenario (its duration or a fall), when
 either process dies, or on Ctrl-C. On two or more CPUs the emulator and the runtime each get a
-CPU of their own (`--cpu`). It then writes into the output directory:
+CPU of their own (`--cpu`); with `--realtime` both also run as realtime processes
+(`stepmpc.realtime`, `[hardware.realtime]`). It then writes into the output directory:
 
     emulator.npz   the emulator's session log (stepmpc.session_log)
     runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
@@ -101,13 +102,15 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait()
 
 
-def _armed_wall_time(sim_output: Path) -> float | None:
-    """The emulator's wall time from arming to the end (s), from its closing JSON line."""
+def _sim_outcome(sim_output: Path) -> dict:
+    """The emulator's closing JSON line (its outcome, `wall_time_s` from arming to the end, and
+    in realtime its `scheduling`); {} when it left none."""
     lines = sim_output.read_text().strip().splitlines()
     try:
-        return json.loads(lines[-1]).get("wall_time_s") if lines else None
-    except (json.JSONDecodeError, AttributeError):
-        return None
+        outcome = json.loads(lines[-1]) if lines else {}
+    except json.JSONDecodeError:
+        return {}
+    return outcome if isinstance(outcome, dict) else {}
 
 
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
@@ -145,7 +148,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         runtime_args += ["--lmpc-library", str(shared_library("native"))]
     if config.tsc.implementation == "generated":
         runtime_args += ["--tsc-library", str(shared_library("native", solver="tsc"))]
-    runtime_args += ["--lmpc-thread"] * realtime  # paced by the wall clock, the LMPC must not hold up a tick
+    # Paced by the wall clock: the LMPC must not hold up a tick, and both processes run as realtime ones.
+    runtime_args += ["--lmpc-thread", "--realtime"] * realtime
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     if len(cpus) >= 2:  # a core each: neither process waits for, or is moved off, a core (lockstep too)
         sim_args += ["--cpu", str(cpus[0])]
@@ -183,8 +187,12 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     if (out / "runtime.npz").exists():
         with np.load(out / "runtime.npz", allow_pickle=False) as data:
             runtime_log = {name: data[name] for name in data.files}
-    summary = summarize(emulator_log, runtime_log, controller, _armed_wall_time(out / "sim.out") or wall, config)
+    sim_outcome = _sim_outcome(out / "sim.out")
+    summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
+    if realtime:  # what each process got of [hardware.realtime] (a refused priority runs unprivileged)
+        runtime_meta = json.loads(str(runtime_log["meta"])) if runtime_log is not None else {}
+        summary["scheduling"] = {"emulator": sim_outcome.get("scheduling"), "runtime": runtime_meta.get("scheduling")}
     write_summary(summary, out / "summary.json")
     if plots:
         from .plots import session_plots

@@ -32,6 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     runtime.add_argument("--lmpc-thread", action="store_true",
                          help="solve the LMPC on a worker thread beside the tick, as on the robot (for realtime "
                          "hardware; default: inside the tick, deterministic)")
+    runtime.add_argument("--realtime", action="store_true",
+                         help="run as a realtime process: [hardware.realtime] scheduling (SCHED_FIFO) and garbage "
+                         "collection between ticks (for hardware paced by the wall clock; default: neither)")
     runtime.add_argument("--lmpc-library", metavar="PATH", default=None,
                          help="the LMPC's shared library (default: the one `stepmpc build` built from generated/)")
     runtime.add_argument("--tsc-library", metavar="PATH", default=None,
@@ -72,7 +75,7 @@ def run_runtime(args) -> int:
     pin_to_cpu(args.cpu)
     print(f"stepmpc runtime: controller {args.controller}, velocity from {source}", flush=True)
     stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library,
-                  args.tsc_library)
+                  args.tsc_library, args.realtime)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
                       "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
     return 1 if stats.disarmed_unhealthy else 0

@@ -16,10 +16,16 @@ watchdog then puts the joints in damping. The log's meta says why (`disarm_reaso
 
 The node ends when no sensor packet has come for `idle_timeout` s (the hardware stopped), or on
 SIGINT/SIGTERM, and writes its log: per answered packet, the estimate and the compute times.
+
+Realtime (`serve(realtime=True)`, `stepmpc runtime --realtime`): the process runs as
+`stepmpc.realtime` describes with `[hardware.realtime]`: the tick and Zenoh's threads on SCHED_FIFO,
+the controller's worker threads one below, the garbage collector between ticks (after the
+answer is out).
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import time
 from dataclasses import dataclass, field
@@ -30,6 +36,7 @@ import numpy as np
 from stepmpc.hardware import Hardware
 from stepmpc.messages import ArmAction, DriveMode, MessageError, VelocityCommand
 from stepmpc.model import SIDES
+from stepmpc.realtime import RealtimeProcess
 
 from .controller import Controller
 
@@ -51,14 +58,17 @@ class RuntimeStats:
 class RuntimeNode:
     """The controller behind a `Hardware`. `velocity(hw_time)` gives the walking command at each
     packet's hardware time, s (None: the hardware's, bound to each packet; see
-    `stepmpc.hardware`); `lmpc_thread`, `lmpc_library`, `tsc_library` as `Controller`'s."""
+    `stepmpc.hardware`); `lmpc_thread`, `lmpc_library`, `tsc_library` as `Controller`'s;
+    `realtime`: the process's realtime settings, already started (None: none; see `serve`)."""
 
     def __init__(self, config, strategy: str, hardware: Hardware,
                  velocity: Callable[[float], VelocityCommand] | None = None,
                  idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
-                 lmpc_library=None, tsc_library=None):
+                 lmpc_library=None, tsc_library=None, realtime: RealtimeProcess | None = None):
         self.config = config
-        self.controller = Controller(config, strategy, lmpc_thread, lmpc_library, tsc_library)
+        self.realtime = realtime
+        with realtime.worker_threads() if realtime is not None else contextlib.nullcontext():
+            self.controller = Controller(config, strategy, lmpc_thread, lmpc_library, tsc_library)
         self.hardware = hardware
         self.velocity_schedule = velocity
         self.idle_timeout = idle_timeout
@@ -87,6 +97,15 @@ class RuntimeNode:
     def run(self) -> RuntimeStats:
         """Serve packets until the hardware goes quiet or a stop is requested."""
         self._consecutive = 0
+        realtime = self.realtime
+        with realtime.tick_loop() if realtime is not None else contextlib.nullcontext():
+            self._serve_packets(realtime.between_ticks if realtime is not None else lambda: None)
+        self.stats.rejected_packets += self.controller.counters.rejected_packets + self.hardware.rejected_messages
+        self.stats.skipped_packets = self.hardware.skipped_packets
+        return self.stats
+
+    def _serve_packets(self, between_ticks: Callable[[], None]) -> None:
+        """The loop of `run`; `between_ticks()` once the answer to a packet is out."""
         armed_once = False
         while not self._stop:
             try:
@@ -114,9 +133,7 @@ class RuntimeNode:
             self.hardware.send(command)
             self.stats.answered += 1
             self._record(packet, tsc_failed)
-        self.stats.rejected_packets += self.controller.counters.rejected_packets + self.hardware.rejected_messages
-        self.stats.skipped_packets = self.hardware.skipped_packets
-        return self.stats
+            between_ticks()
 
     def _record(self, packet, tsc_failed: bool) -> None:
         controller = self.controller
@@ -162,7 +179,8 @@ class RuntimeNode:
         (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
         disarm_reason and disarm_time (s), tsc_solver: the TSC's QP solver, "osqp" or "daqp",
         tsc_implementation: "python" or "generated" (config/tsc.toml), the terrain estimates
-        rejected as too steep)."""
+        rejected as too steep, scheduling: what a realtime process got, `RealtimeProcess.scheduling`,
+        or null)."""
         import json
 
         counters = self.controller.counters
@@ -174,7 +192,8 @@ class RuntimeNode:
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
                 "tsc_solver": self.controller.tsc.last_status.backend,
                 "tsc_implementation": self.config.tsc.implementation,
-                "terrain_rejected": self.controller.terrain.rejected}
+                "terrain_rejected": self.controller.terrain.rejected,
+                "scheduling": None if self.realtime is None else self.realtime.scheduling}
         np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
 
     def close(self) -> None:
@@ -198,17 +217,21 @@ def terrain_arrays(history) -> dict[str, np.ndarray]:
 
 
 def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmpc_thread: bool = False,
-          lmpc_library=None, tsc_library=None) -> RuntimeStats:
+          lmpc_library=None, tsc_library=None, realtime: bool = False) -> RuntimeStats:
     """Run a RuntimeNode on the Zenoh link until the hardware stops or SIGINT/SIGTERM; write its
     log to `log_path`; `velocity(hw_time)` as RuntimeNode's; `lmpc_thread`: the LMPC on a worker
     thread; `lmpc_library`, `tsc_library`: the generated solvers' shared libraries (see
-    `Controller`)."""
+    `Controller`); `realtime`: run as a realtime process (`[hardware.realtime]`, module text)."""
     from stepmpc.link import HardwareClient
 
+    process = None
+    if realtime:
+        process = RealtimeProcess(config.hardware.realtime, "stepmpc runtime")
+        process.start()  # before the first Zenoh session, whose threads inherit the priority
     client = HardwareClient(config.hardware.link, connect)
     try:
         node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library,
-                           tsc_library=tsc_library)
+                           tsc_library=tsc_library, realtime=process)
     except BaseException:
         client.close()
         raise

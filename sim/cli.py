@@ -10,6 +10,7 @@ import time
 
 from stepmpc.commandline import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
+from stepmpc.realtime import RealtimeProcess
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--scenario", required=True, metavar="NAME",
                      help="config/scenarios/NAME.toml, or a path to a scenario TOML")
     sim.add_argument("--gui", action="store_true", help="open a PyBullet window")
-    sim.add_argument("--realtime", action="store_true", help="pace by the wall clock (default: lockstep)")
+    sim.add_argument("--realtime", action="store_true",
+                     help="pace by the wall clock, as a realtime process ([hardware.realtime]; default: lockstep)")
     sim.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
     sim.add_argument("--log", metavar="PATH", default=None,
                      help="session log (.npz; default sessions/SCENARIO-seedSEED-TIMING.npz)")
@@ -62,8 +64,12 @@ def run_sim(args) -> int:
     pin_to_cpu(args.cpu)
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
+    realtime = None
+    if args.realtime:
+        realtime = RealtimeProcess(config.hardware.realtime, "stepmpc sim")
+        realtime.start()  # before the node's Zenoh session, whose threads inherit the priority
     node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,
-                        oracle=args.oracle, listen=args.listen, connect=args.connect)
+                        oracle=args.oracle, listen=args.listen, connect=args.connect, realtime=realtime)
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
@@ -75,6 +81,8 @@ def run_sim(args) -> int:
         node.close()
     outcome["state_source"] = "oracle" if args.oracle else "sensors"
     outcome["wall_time_s"] = node.run_wall_time
+    if realtime is not None:
+        outcome["scheduling"] = realtime.scheduling
     outcome["log"] = log
     print(json.dumps(outcome), flush=True)
     return 0 if outcome["end"] != "no arm request" else 1

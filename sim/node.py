@@ -17,11 +17,14 @@ re-published every 50 ms so a late subscriber still gets it. Then:
 - realtime: packet n goes out at wall time n / tick_rate after arming, and tick n's physics is
   simulated right after it (packet n + 1 then waits for its wall time). A command arriving
   before packet n + 1 goes out arrives at tick n; no command answering packet n by then is a
-  deadline miss, and the previous command is held.
+  deadline miss, and the previous command is held. With `realtime` settings (`stepmpc sim
+  --realtime`: `stepmpc.realtime`, `[hardware.realtime]`) the garbage collector runs between tick
+  n's physics and the sleep until packet n + 1.
 """
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import threading
 import time
@@ -31,8 +34,10 @@ from stepmpc.link import Publisher, hardware_session, keys, subscribe
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
                               MessageError, decode)
 
-from .emulator import Emulator
+from stepmpc.realtime import RealtimeProcess
 from stepmpc.session_log import SessionRecorder
+
+from .emulator import Emulator
 
 REPUBLISH_PERIOD = 0.05  # s, re-publication of the pending sensor packet while waiting
 ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before giving up
@@ -48,12 +53,14 @@ class Counters:
 
 class EmulatorNode:
     """An `Emulator` behind the Zenoh link. `listen` overrides the [link] listen endpoints;
-    `connect` adds endpoints to connect to (a router)."""
+    `connect` adds endpoints to connect to (a router); `realtime`: the process's realtime
+    settings, already started (realtime pacing only; None: none)."""
 
     def __init__(self, emulator: Emulator, lockstep: bool = True, oracle: bool = False,
-                 listen: list[str] | None = None, connect: list[str] = ()):
+                 listen: list[str] | None = None, connect: list[str] = (), realtime: RealtimeProcess | None = None):
         self.emulator = emulator
         self.lockstep = lockstep
+        self.realtime = None if lockstep else realtime
         self.oracle = oracle
         link = emulator.hw.link
         self.robot_id = link.robot_id
@@ -193,13 +200,15 @@ class EmulatorNode:
         if not self._wait_for_arm(packet):
             return self._finish("no arm request")
         fresh = self._receive(self._pending)
-        start = time.perf_counter()
-        try:
-            end = self._run_ticks(n_ticks, packet, fresh, start)
-        except KeyboardInterrupt:
-            end = "interrupted"
-        # Wall time of the armed run: printed by `stepmpc sim`, never logged (logs are deterministic).
-        self.run_wall_time = time.perf_counter() - start
+        # The realtime tick loop's garbage collection is set up (a full collection) before the clock starts.
+        with self.realtime.tick_loop() if self.realtime is not None else contextlib.nullcontext():
+            start = time.perf_counter()
+            try:
+                end = self._run_ticks(n_ticks, packet, fresh, start)
+            except KeyboardInterrupt:
+                end = "interrupted"
+            # Wall time of the armed run: printed by `stepmpc sim`, never logged (logs are deterministic).
+            self.run_wall_time = time.perf_counter() - start
         return self._finish(end)
 
     def _await_command(self, packet, fresh: bool) -> bool:
@@ -235,6 +244,8 @@ class EmulatorNode:
                 # due at tick n, is in by then), and packet n + 1 waits for its wall time: a packet
                 # goes out on time, as a robot reads its sensors at the tick, not after the physics.
                 packet = em.tick()
+                if self.realtime is not None:
+                    self.realtime.between_ticks()
                 delay = start + em.seq * period - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)

@@ -1,7 +1,8 @@
 """The robot's hardware as the emulator reproduces it (`config/hardware.toml`).
 
 Physics and hardware-tick rates, command latency, sensor noise, the drivers' watchdog and
-damping mode, the rotor-inertia treatment and the Zenoh link endpoints. Units SI.
+damping mode, the rotor-inertia treatment, the Zenoh link endpoints and how realtime runs are
+scheduled. Units SI.
 """
 
 from __future__ import annotations
@@ -69,6 +70,19 @@ class Link:
             raise ValueError("in peer mode the hardware side needs a listen endpoint")
 
 
+@dataclass(frozen=True)
+class Realtime:
+    """How a realtime run's processes are scheduled (`--realtime` of `stepmpc session`, `sim`
+    and `runtime`; lockstep runs never use it). See `stepmpc.realtime`."""
+
+    priority: int = field(metadata=check(ge=0, le=99, doc="SCHED_FIFO priority of each process's tick "
+                                         "and Zenoh threads, its worker threads one below; 0: the normal scheduler"))
+    switch_interval: float = field(metadata=check(ge=1e-5, le=0.1, unit="s",
+                                                  doc="the interpreter's GIL switch interval (Python's own: 0.005)"))
+    collect_between_ticks: bool = field(metadata=check(
+        doc="the garbage collector's young generations only between ticks, the set-up frozen, no full collection"))
+
+
 def _divides(slow: float, fast: float) -> bool:
     """Whether rate `fast` is an integer multiple (>= 1) of rate `slow`."""
     ratio = fast / slow
@@ -91,6 +105,7 @@ class HardwareConfig:
     oracle: Oracle
     contact: Contact
     link: Link
+    realtime: Realtime
 
     @property
     def physics_steps_per_tick(self) -> int:
