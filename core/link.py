@@ -113,6 +113,20 @@ def subscribe(session: zenoh.Session, key: str, on_bytes: Callable[[bytes], None
     return session.declare_subscriber(key, lambda sample: on_bytes(sample.payload.to_bytes()))
 
 
+def subscribe_queued(session: zenoh.Session, key: str, capacity: int) -> zenoh.Subscriber:
+    """Keep the samples on `key` in Zenoh's own queue until `take` takes them: no Python runs when
+    one arrives, so it is in the queue even while this process's threads hold the GIL (a Python
+    callback waits for it). A full queue (`capacity` samples not taken) holds Zenoh's receiving
+    thread until there is room."""
+    return session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+
+
+def take(subscriber: zenoh.Subscriber) -> bytes | None:
+    """The oldest sample `subscribe_queued` holds, as bytes; None when there is none."""
+    sample = subscriber.try_recv()
+    return None if sample is None else sample.payload.to_bytes()
+
+
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     """A tcp endpoint on a port that is free now (tests: one per run, so parallel runs never collide)."""
     import socket

@@ -5,13 +5,14 @@ three things the OS and the interpreter do by default can each take longer than 
 instead is set in `[hardware.realtime]` (config/hardware.toml, `stepmpc.config.hardware.Realtime`):
 
 - The scheduler. On a shared machine the normal scheduler lets other processes run first for a
-  millisecond or more. `priority` > 0 puts the thread of the tick loop and Zenoh's threads on
-  SCHED_FIFO at that priority (they run as soon as they are ready, before any normal process),
-  and the runtime's worker threads (the LMPC) one below: at the same FIFO priority a running
-  solve would hold a packet's Zenoh thread off the core until the solve ends, since FIFO threads
-  of one priority never preempt each other. A thread inherits the policy of the thread that
-  starts it, so a process sets its priority before it opens its Zenoh session (the first session
-  starts Zenoh's threads) and starts its workers inside `worker_threads()`.
+  millisecond or more. `priority` > 0 puts the thread of the tick loop on SCHED_FIFO at that
+  priority (it runs as soon as it is ready, before any normal process), Zenoh's threads one above
+  it and the runtime's worker threads (the LMPC) one below. FIFO threads of one priority never
+  preempt each other: at the tick's priority, Zenoh's receiving thread would leave a packet or a
+  command on the socket until the tick thread sleeps, and a running solve would hold the
+  packet's thread off the core until the solve ends. A thread inherits the policy of the thread
+  that starts it, so a process calls `start()` first, opens its Zenoh session (the first session
+  starts Zenoh's threads) inside `io_threads()` and starts its workers inside `worker_threads()`.
 - The GIL. A thread that wants the interpreter (Zenoh's callback thread with a packet, the tick
   after a worker's Python) waits up to the switch interval for the thread holding it; Python's
   5 ms is two and a half ticks. `switch_interval` sets it for the process.
@@ -78,15 +79,23 @@ class RealtimeProcess:
             return
         self.scheduling = {"policy": "fifo", "priority": priority, "refused": None}
 
-    @contextlib.contextmanager
-    def worker_threads(self) -> Iterator[None]:
+    def io_threads(self) -> contextlib.AbstractContextManager:
+        """Threads started inside this block (Zenoh's) run one priority above the tick; the
+        calling thread gets its own priority back after it."""
+        return self._threads_at(+1)
+
+    def worker_threads(self) -> contextlib.AbstractContextManager:
         """Threads started inside this block run one priority below the tick (the normal
         scheduler for priority 1); the calling thread gets its own priority back after it."""
+        return self._threads_at(-1)
+
+    @contextlib.contextmanager
+    def _threads_at(self, offset: int) -> Iterator[None]:
         priority = self.scheduling["priority"]
         if priority == 0:
             yield
             return
-        set_thread_priority(priority - 1)
+        set_thread_priority(priority + offset)
         try:
             yield
         finally:

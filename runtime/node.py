@@ -18,9 +18,9 @@ The node ends when no sensor packet has come for `idle_timeout` s (the hardware 
 SIGINT/SIGTERM, and writes its log: per answered packet, the estimate and the compute times.
 
 Realtime (`serve(realtime=True)`, `stepmpc runtime --realtime`): the process runs as
-`stepmpc.realtime` describes with `[hardware.realtime]`: the tick and Zenoh's threads on SCHED_FIFO,
-the controller's worker threads one below, the garbage collector between ticks (after the
-answer is out).
+`stepmpc.realtime` describes with `[hardware.realtime]`: the tick on SCHED_FIFO, Zenoh's threads
+one above, the controller's worker threads one below, the garbage collector between ticks
+(after the answer is out).
 """
 
 from __future__ import annotations
@@ -227,8 +227,9 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
     process = None
     if realtime:
         process = RealtimeProcess(config.hardware.realtime, "stepmpc runtime")
-        process.start()  # before the first Zenoh session, whose threads inherit the priority
-    client = HardwareClient(config.hardware.link, connect)
+        process.start()
+    with process.io_threads() if process is not None else contextlib.nullcontext():
+        client = HardwareClient(config.hardware.link, connect)  # the first Zenoh session starts Zenoh's threads
     try:
         node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library,
                            tsc_library=tsc_library, realtime=process)

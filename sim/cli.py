@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -64,12 +65,14 @@ def run_sim(args) -> int:
     pin_to_cpu(args.cpu)
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
+    emulator = Emulator(config, scenario, seed=args.seed, gui=args.gui)
     realtime = None
     if args.realtime:
         realtime = RealtimeProcess(config.hardware.realtime, "stepmpc sim")
-        realtime.start()  # before the node's Zenoh session, whose threads inherit the priority
-    node = EmulatorNode(Emulator(config, scenario, seed=args.seed, gui=args.gui), lockstep=not args.realtime,
-                        oracle=args.oracle, listen=args.listen, connect=args.connect, realtime=realtime)
+        realtime.start()
+    with realtime.io_threads() if realtime is not None else contextlib.nullcontext():  # the node's Zenoh session
+        node = EmulatorNode(emulator, lockstep=not args.realtime, oracle=args.oracle, listen=args.listen,
+                            connect=args.connect, realtime=realtime)
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "

@@ -5,8 +5,10 @@ Each hardware tick the node publishes, in this order: the velocity command of th
 hw/oracle), the sensor packet (hw/sensor), the status (hw/status; at the telemetry rate and when
 the drives or the fall change) and the ground truth (tools/ground_truth; at the telemetry rate).
 The session log has every one of them at every tick. Joint commands (hw/command) and
-arm requests (hw/arm) arrive in Zenoh's threads, are decoded there and queued; anything
-malformed is refused, counted and logged, never applied.
+arm requests (hw/arm): in lockstep they are decoded in Zenoh's thread as they arrive and queued;
+in realtime Zenoh's own queues hold them (`stepmpc.link.subscribe_queued`: they are in even while
+the tick loop holds the GIL) and the tick loop takes them at each deadline. Anything malformed is
+refused, counted and logged, never applied.
 
 Until the first arm request the robot is held at tick 0 (as on a gantry) and packet 0 is
 re-published every 50 ms so a late subscriber still gets it. Then:
@@ -17,9 +19,11 @@ re-published every 50 ms so a late subscriber still gets it. Then:
 - realtime: packet n goes out at wall time n / tick_rate after arming, and tick n's physics is
   simulated right after it (packet n + 1 then waits for its wall time). A command arriving
   before packet n + 1 goes out arrives at tick n; no command answering packet n by then is a
-  deadline miss, and the previous command is held. With `realtime` settings (`stepmpc sim
-  --realtime`: `stepmpc.realtime`, `[hardware.realtime]`) the garbage collector runs between tick
-  n's physics and the sleep until packet n + 1.
+  deadline miss, and the previous command is held. What arrived by then is taken just before
+  packet n + 1 goes out, and decoded and handed to the drivers right after (as arriving at tick
+  n), so that the packet goes out on time. With `realtime` settings (`stepmpc sim --realtime`:
+  `stepmpc.realtime`, `[hardware.realtime]`) the garbage collector runs between tick n's physics
+  and the sleep until packet n + 1.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import threading
 import time
 from dataclasses import asdict, dataclass, field
 
-from stepmpc.link import Publisher, hardware_session, keys, subscribe
+from stepmpc.link import Publisher, hardware_session, keys, subscribe, subscribe_queued, take
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
                               MessageError, decode)
 
@@ -41,6 +45,8 @@ from .emulator import Emulator
 
 REPUBLISH_PERIOD = 0.05  # s, re-publication of the pending sensor packet while waiting
 ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before giving up
+INBOUND_CAPACITY = 1000  # realtime: commands (or arm requests) Zenoh holds until the tick loop takes them (2 s)
+ARM_POLL_PERIOD = 0.001  # s, realtime: how often the node looks for the first arm request in Zenoh's queue
 
 
 @dataclass
@@ -80,8 +86,16 @@ class EmulatorNode:
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
         self._published_content: dict[str, object] = {}  # per slow key, the content last published
         self._published_seq = 0  # the newest sensor packet out: commands arrive at its tick
-        self.subs = [subscribe(self.session, self.keys.command, lambda data: self._on_bytes(JointCommand, data)),
-                     subscribe(self.session, self.keys.arm, lambda data: self._on_bytes(ArmRequest, data))]
+        # Arm requests before commands: a re-arm, then the commands that follow it (Zenoh keeps
+        # the order of one key's messages, not across keys).
+        inbound = ((self.keys.arm, ArmRequest), (self.keys.command, JointCommand))
+        if lockstep:
+            self.subs = [subscribe(self.session, key, lambda data, kind=kind: self._on_bytes(kind, data))
+                         for key, kind in inbound]
+            self._queued = []
+        else:
+            self.subs = [subscribe_queued(self.session, key, INBOUND_CAPACITY) for key, _ in inbound]
+            self._queued = [(sub, kind) for sub, (_, kind) in zip(self.subs, inbound)]
 
     # -------------------------------------------------------------- inbound (Zenoh threads)
     def _on_bytes(self, kind: type, data: bytes) -> None:
@@ -93,6 +107,20 @@ class EmulatorNode:
             self.inbox.put(("fault", "decode", f"{type(err).__name__}: {err}"))
         else:
             self.inbox.put(("msg", msg))
+
+    def _arrivals(self) -> list[tuple[type, bytes]]:
+        """Realtime: what Zenoh's queues hold now, (kind, wire bytes), not decoded yet."""
+        arrivals = []
+        for sub, kind in self._queued:
+            while (data := take(sub)) is not None:
+                arrivals.append((kind, data))
+        return arrivals
+
+    def _handle(self, arrivals: list[tuple[type, bytes]]) -> list[JointCommand]:
+        """Realtime: decode and handle `arrivals` (see `_drain`); returns the joint commands."""
+        for kind, data in arrivals:
+            self._on_bytes(kind, data)
+        return self._drain()
 
     def _drain(self, block_until: float | None = None) -> list[JointCommand]:
         """Handle queued inbound items; with `block_until` (perf_counter s), wait for the first
@@ -132,10 +160,13 @@ class EmulatorNode:
                               fall_time=em.fall.time if em.fall else -1.0)
 
     def _publish_tick(self, packet) -> None:
-        """Publish and log everything of the current tick. The sensor packet goes out as soon
-        as the velocity command it is to be answered with is out (only when it changed, or with
-        the telemetry); status and ground truth after it, at the telemetry rate or when the
-        drives or the fall change: every message costs both processes CPU (about 0.1 ms here)."""
+        """Publish and log everything of the current tick: `_publish_packet`, `_publish_telemetry`."""
+        self._publish_packet(packet)
+        self._publish_telemetry()
+
+    def _publish_packet(self, packet) -> None:
+        """The sensor packet goes out as soon as the velocity command it is to be answered with
+        is out (only when it changed, or with the telemetry)."""
         em, rec = self.emulator, self.recorder
         telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         velocity = em.velocity_command()
@@ -148,6 +179,12 @@ class EmulatorNode:
         self.pub["sensor"].put(packet)
         self._published_seq = packet.seq
         rec.record("sensor", packet)
+
+    def _publish_telemetry(self) -> None:
+        """Status and ground truth, after the packet, at the telemetry rate or when the drives
+        or the fall change: every message costs both processes CPU (about 0.1 ms here)."""
+        em, rec = self.emulator, self.recorder
+        telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         status = self._status()
         self._publish_slow("status", status, telemetry, (status.drive_mode, status.watchdog_trips, status.fallen))
         rec.record("status", status)
@@ -170,15 +207,21 @@ class EmulatorNode:
             if time.perf_counter() > deadline:
                 return False
             self.pub["sensor"].put(packet)
-            pending += self._drain(block_until=time.perf_counter() + REPUBLISH_PERIOD)
+            republish = time.perf_counter() + REPUBLISH_PERIOD
+            if self.lockstep:
+                pending += self._drain(block_until=republish)
+            else:
+                while self.emulator.drive_mode != DriveMode.ARMED and time.perf_counter() < republish:
+                    pending += self._handle(self._arrivals())
+                    time.sleep(ARM_POLL_PERIOD)
         self._pending = pending
         return True
 
-    def _receive(self, commands: list[JointCommand]) -> bool:
-        """Hand commands to the drivers, as arriving at the tick of the newest packet out; True
-        if one answers that packet."""
+    def _receive(self, commands: list[JointCommand], tick: int | None = None) -> bool:
+        """Hand commands to the drivers, as arriving at `tick` (default: the tick of the newest
+        packet out); True if one answers that packet."""
         em = self.emulator
-        tick = self._published_seq
+        tick = self._published_seq if tick is None else tick
         fresh = False
         for command in commands:
             refused = em.rejected_commands
@@ -239,6 +282,7 @@ class EmulatorNode:
             if self.lockstep:
                 fresh = self._await_command(packet, fresh)
                 packet = em.tick()
+                self._publish_packet(packet)
             else:
                 # Realtime: tick n's physics runs as soon as packet n is out (the command it needs,
                 # due at tick n, is in by then), and packet n + 1 waits for its wall time: a packet
@@ -251,7 +295,9 @@ class EmulatorNode:
                     time.sleep(delay)
                 elif delay < -period:
                     self.counters.overruns += 1
-                fresh = self._receive(self._drain()) or fresh
+                arrivals, answered = self._arrivals(), self._published_seq  # the deadline of packet n
+                self._publish_packet(packet)
+                fresh = self._receive(self._handle(arrivals), answered) or fresh
             if not fresh and em.drive_mode == DriveMode.ARMED:
                 with self.counters.lock:
                     self.counters.deadline_misses += 1
@@ -259,7 +305,7 @@ class EmulatorNode:
             if em.watchdog_trips > trips:
                 trips = em.watchdog_trips
                 self.recorder.event(em.seq, em.time, "watchdog: no valid command, drives in damping")
-            self._publish_tick(packet)
+            self._publish_telemetry()
             if em.fallen:
                 self.recorder.event(em.seq, em.time, f"fall: {em.fall.reason}")
                 end = "fall"

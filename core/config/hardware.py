@@ -75,8 +75,8 @@ class Realtime:
     """How a realtime run's processes are scheduled (`--realtime` of `stepmpc session`, `sim`
     and `runtime`; lockstep runs never use it). See `stepmpc.realtime`."""
 
-    priority: int = field(metadata=check(ge=0, le=99, doc="SCHED_FIFO priority of each process's tick "
-                                         "and Zenoh threads, its worker threads one below; 0: the normal scheduler"))
+    priority: int = field(metadata=check(ge=0, le=98, doc="SCHED_FIFO priority of each process's tick "
+                                         "thread, Zenoh's one above, workers one below; 0: the normal scheduler"))
     switch_interval: float = field(metadata=check(ge=1e-5, le=0.1, unit="s",
                                                   doc="the interpreter's GIL switch interval (Python's own: 0.005)"))
     collect_between_ticks: bool = field(metadata=check(

@@ -66,7 +66,7 @@ REFUSALS = [
                  id="hardware-fractional-latency"),
     pytest.param("hardware.toml", {"watchdog_timeout": 0.003}, "watchdog_timeout", "at least two ticks",
                  id="hardware-watchdog-shorter-than-two-ticks"),
-    pytest.param("hardware.toml", {"realtime.priority": 100}, "realtime.priority", "<= 99",
+    pytest.param("hardware.toml", {"realtime.priority": 99}, "realtime.priority", "<= 98",
                  id="hardware-realtime-priority-above-fifo-range"),
     pytest.param("hardware.toml", {"realtime.priority": -1}, "realtime.priority", ">= 0",
                  id="hardware-realtime-negative-priority"),

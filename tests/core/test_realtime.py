@@ -1,6 +1,6 @@
 """`stepmpc.realtime`: garbage collected only between ticks, the GIL switch interval, the FIFO
-priority of the tick and of the threads started as workers, and a refused priority that runs on
-the normal scheduler and says so."""
+priority of the tick and of the threads started for I/O (Zenoh's) and as workers, and a refused
+priority that runs on the normal scheduler and says so."""
 
 import errno
 import gc
@@ -85,7 +85,7 @@ def _fifo_permitted() -> bool:
 
 
 @pytest.mark.skipif(not _fifo_permitted(), reason="SCHED_FIFO needs root (CAP_SYS_NICE) here")
-def test_the_tick_runs_fifo_and_workers_one_below(restore_interpreter):
+def test_the_tick_runs_fifo_zenoh_one_above_and_workers_one_below(restore_interpreter):
     # On a thread of its own: the test process's main thread never leaves the normal scheduler.
     seen = {}
 
@@ -93,18 +93,23 @@ def test_the_tick_runs_fifo_and_workers_one_below(restore_interpreter):
         process = RealtimeProcess(Realtime(priority=20, switch_interval=0.005, collect_between_ticks=True), "test")
         process.start()
         ready = threading.Event()
-        with process.worker_threads():
-            worker = threading.Thread(target=ready.wait)
-            worker.start()
+        started = {}
+        for name, block in (("io", process.io_threads), ("worker", process.worker_threads)):
+            with block():
+                started[name] = threading.Thread(target=ready.wait)
+                started[name].start()
         seen["tick"] = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-        seen["worker"] = (os.sched_getscheduler(worker.native_id), os.sched_getparam(worker.native_id).sched_priority)
+        for name, thread in started.items():
+            seen[name] = (os.sched_getscheduler(thread.native_id), os.sched_getparam(thread.native_id).sched_priority)
         seen["scheduling"] = process.scheduling
         ready.set()
-        worker.join()
+        for thread in started.values():
+            thread.join()
 
     thread = threading.Thread(target=realtime_thread)
     thread.start()
     thread.join()
     assert seen["scheduling"] == {"policy": "fifo", "priority": 20, "refused": None}
     assert seen["tick"] == (os.SCHED_FIFO, 20)
+    assert seen["io"] == (os.SCHED_FIFO, 21)
     assert seen["worker"] == (os.SCHED_FIFO, 19)

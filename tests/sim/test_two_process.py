@@ -142,6 +142,30 @@ def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, config_co
     assert sorted(faults["reason"]) == sorted(["version", "size", "non_finite", "robot_id", "size"])
 
 
+def test_realtime_misses_are_the_packets_not_answered_before_the_next(tmp_path, config_copy, sim_process):
+    # Realtime pacing takes the commands from Zenoh's queue at each deadline (packet n + 1 going
+    # out). However fast this machine is, the count must be the log's: the armed ticks n with no
+    # command answering packet n arriving at tick n; and a packet left unanswered is always one.
+    sim = sim_process(config_copy().directory, "stand", "--realtime", "--duration", "1", "--log", str(tmp_path / "r.npz"))
+    packet = _arm_and_first_packet(sim)
+    unanswered = set(range(100, 500, 50))
+    while packet.seq < 499:
+        if packet.seq not in unanswered:
+            sim.client.send(stand_command(sim.config, packet))
+        packet = sim.client.next_packet()
+    outcome = sim.finish()
+    assert outcome["end"] == "duration" and outcome["ticks"] == 500
+    assert outcome["scheduling"]["policy"] in ("fifo", "normal")
+    log = read_log(tmp_path / "r.npz")
+    command, status = log["command"], log["status"]
+    assert (command["arrival_tick"] >= command["seq"]).all()  # never before its packet went out
+    answered_in_time = set(command["seq"][command["arrival_tick"] == command["seq"]].tolist())
+    armed = status["seq"][status["drive_mode"] == DriveMode.ARMED] - 1  # status k follows tick k - 1
+    misses = [n for n in armed.tolist() if n >= 0 and n not in answered_in_time]
+    assert outcome["deadline_misses"] == len(misses)
+    assert unanswered <= set(misses)
+
+
 def _lockstep_log(tmp_path, config_copy, sim_process, name, seed):
     config_dir = config_copy({"hardware.toml": {"lockstep_timeout": 10.0}}, name=name).directory
     path = tmp_path / f"{name}.npz"
