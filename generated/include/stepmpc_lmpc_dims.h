@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 8a5e62633e92b22cc245363a1f65aa070ff48fe6e7570a9b563787705d287901. */
+ * Input hash 527d14de6d7f48dfc2ba7956535d6cfe3ec4bb34eb609670e4b17913933867fe. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
@@ -11,7 +11,7 @@
 #define STEPMPC_LMPC_NC 266         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
 #define STEPMPC_LMPC_NNZ_A 1476
-#define STEPMPC_LMPC_RHO 0.1  /* OSQP's configured initial rho */
+#define STEPMPC_LMPC_RHO 3e-05  /* OSQP's configured initial rho */
 /* Physical z = STEPMPC_LMPC_Z_SCALE * QP z; physical cost = QP cost / STEPMPC_LMPC_COST_SCALE */
 #define STEPMPC_LMPC_COST_SCALE 4.281687710884108e-05
 #define STEPMPC_LMPC_Z_SCALE { \
