@@ -69,11 +69,13 @@ def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, 
     h, dh, ddh = _bump(s)
     dx, dy, dz = x1 - x0, y1 - y0, z1 - z0  # delta = landing - lift_off
     # At s = 1/2 the blend is half-way and the bump is 1: max(z0, z1) + height needs this bump.
-    up = height + 0.5 * abs(dz)  # the bump's vertical amplitude: up = (0, 0, up)
+    up = height + 0.5 * abs(dz)  # the bump's vertical amplitude: the vector up = (0, 0, up)
     # position = lift_off + b delta + h up, velocity = (db delta + dh up) / T, acceleration =
-    # (ddb delta + ddh up) / T^2; up has no horizontal part.
-    position = np.array([x0 + b * dx, y0 + b * dy, z0 + b * dz + h * up])
-    velocity = np.array([db * dx / duration, db * dy / duration, (db * dz + dh * up) / duration])
+    # (ddb delta + ddh up) / T^2, per component; the horizontal ones keep up's zero terms, as the
+    # vector sums have them (they decide the sign of a zero result).
+    position = np.array([x0 + b * dx + h * 0.0, y0 + b * dy + h * 0.0, z0 + b * dz + h * up])
+    velocity = np.array([(db * dx + dh * 0.0) / duration, (db * dy + dh * 0.0) / duration,
+                         (db * dz + dh * up) / duration])
     t2 = duration**2
-    acceleration = np.array([ddb * dx / t2, ddb * dy / t2, (ddb * dz + ddh * up) / t2])
+    acceleration = np.array([(ddb * dx + ddh * 0.0) / t2, (ddb * dy + ddh * 0.0) / t2, (ddb * dz + ddh * up) / t2])
     return FootTarget(position=position, velocity=velocity, acceleration=acceleration, rotation=rotation)

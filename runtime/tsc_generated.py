@@ -10,8 +10,8 @@ same settings, solved by DAQP with the `[solver.daqp]` settings (config/tsc.toml
 previous solve's active set, afresh when the equality rows change and after a failure; torques
 clipped to the effort limits. Buffers are bound once: `solve` packs the reference straight into the
 C workspace (through the block views of a `stepmpc.runtime.tsc_parameters.ReferencePacker`), makes
-one foreign call to fill and solve, and copies the results out of pre-bound arrays. Units SI; world frame x forward, y left, z
-up; q and v in Pinocchio's convention (`stepmpc.model`).
+one foreign call to fill and solve, and copies the results out of pre-bound arrays. Units SI;
+world frame x forward, y left, z up; q and v in Pinocchio's convention (`stepmpc.model`).
 """
 
 from __future__ import annotations
