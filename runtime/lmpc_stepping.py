@@ -67,10 +67,9 @@ class LmpcStepping:
         self._walk_sequence += 1
 
     def plan(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray) -> StepPlan:
-        nominal = self._capture_point.plan(tick, phase, velocity_heading)
-        sample = self._sample(tick, phase, velocity_heading, nominal.target)
-        if sample is None:
-            return nominal
+        sample = self._sample(tick, phase, velocity_heading)
+        if sample is None:  # the capture-point step until the stance has a plan
+            return self._capture_point.plan(tick, phase, velocity_heading)
         # The SRB model knows no legs: a step across the stance foot is clamped back (the stride
         # limit's lateral_min), as are steps beyond the stride limit.
         stance_xy, rot = tick.state.sole[phase.stance][:2], heading_matrix(tick.yaw_ref)
@@ -89,11 +88,9 @@ class LmpcStepping:
             return sample.wrench
         return np.array([0.0, 0.0, self.mass * GRAVITY, 0.0, 0.0, 0.0])
 
-    def _sample(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray,
-                nominal_step: np.ndarray) -> PlanSample | None:
+    def _sample(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray) -> PlanSample | None:
         """Re-plan when due; the plan's sample now (None: no plan for this stance yet). With the
-        worker thread, a plan is adopted when its solve finishes, as the plan from its state's time.
-        `nominal_step`: the first step of the footstep regulariser (m, world)."""
+        worker thread, a plan is adopted when its solve finishes, as the plan from its state's time."""
         now, state, command = tick.time, tick.state, tick.command
         if self._worker is not None:
             finished = self._worker.poll()
@@ -111,6 +108,8 @@ class LmpcStepping:
             ts = planner.cfg.nominal_ts / tick.k
             first_yaw = tick.yaw_ref + command.yaw_rate * phase.remaining
             sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
+            # The footstep regulariser's first step: the capture-point step (computed only when planning).
+            nominal_step = self._capture_point.plan(tick, phase, velocity_heading).target
             params = planner.parameters(
                 state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
                 self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
