@@ -31,6 +31,7 @@ from stepmpc.model import RobotModel
 from stepmpc.paths import MANIFEST, source_file
 
 from . import tsc_codegen
+from .c_header import define_array, offset_defines
 
 C_TEMPLATES = Path(__file__).resolve().parent / "c"
 PREFIX = "stepmpc_lmpc"
@@ -38,8 +39,8 @@ PREFIX = "stepmpc_lmpc"
 # their checkout paths (the manifest's keys), read where this installation holds them. The TSC's
 # are tsc_codegen's (its vendored DAQP files are among its input_parts).
 SOURCES = [
-    "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "core/lmpc_abi.py",
-    "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c",
+    "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "codegen/c_header.py", "core/lmpc_abi.py",
+    "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c", "codegen/c/problem_file.h",
     "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake", *tsc_codegen.SOURCES,
 ]
 # OSQP's emitted files we keep (its Makefile, setup.py, Python bindings and demo are dropped).
@@ -153,16 +154,12 @@ def _dims_header(fn, horizon: int, rho: float, record: dict) -> str:
         f"#define STEPMPC_LMPC_RHO {rho!r}  /* OSQP's configured initial rho */",
         "/* Physical z = STEPMPC_LMPC_Z_SCALE * QP z; physical cost = QP cost / STEPMPC_LMPC_COST_SCALE */",
         f"#define STEPMPC_LMPC_COST_SCALE {float(fn.cost_scale)!r}",
-        "#define STEPMPC_LMPC_Z_SCALE { \\",
-        *[f"    {', '.join(repr(float(v)) for v in fn.z_scale[i:i + 4])}, \\" for i in range(0, fn.n_variables, 4)],
-        "}",
+        *define_array("STEPMPC_LMPC_Z_SCALE", fn.z_scale, per_line=4),
         "", "/* Offsets into the parameter vector p */",
     ]
-    lines += [f"#define STEPMPC_LMPC_P_{b.name.upper()} {b.offset}  /* {b.shape} */"
-              for b in parameter_blocks(horizon).values()]
+    lines += offset_defines("STEPMPC_LMPC_P", parameter_blocks(horizon).values())
     lines += ["", "/* Offsets into the decision vector z */"]
-    lines += [f"#define STEPMPC_LMPC_Z_{b.name.upper()} {b.offset}  /* {b.shape} */"
-              for b in decision_blocks(horizon).values()]
+    lines += offset_defines("STEPMPC_LMPC_Z", decision_blocks(horizon).values())
     lines += ["", "/* First row and row count of each constraint block of A */"]
     for name, (first, count) in fn.row_blocks.items():
         lines += [f"#define STEPMPC_LMPC_ROWS_{name.upper()} {first}",
@@ -247,7 +244,7 @@ def emit_c(fn, tsc_fn, config: Config, body, model: RobotModel, record: dict, ta
     _emit_osqp(fn, config, body, target / "osqp")
     shutil.copy(C_TEMPLATES / "stepmpc_lmpc.h", target / "include")
     (target / "include" / "stepmpc_lmpc_dims.h").write_text(_dims_header(fn, cfg.horizon, cfg.osqp.rho, record))
-    for name in ("stepmpc_lmpc.c", "lmpc_test.c"):
+    for name in ("stepmpc_lmpc.c", "lmpc_test.c", "problem_file.h"):  # tsc_test.c includes problem_file.h too
         shutil.copy(C_TEMPLATES / name, target / "src")
     tsc_codegen.emit(tsc_fn, config, model, record, target)
     for name in ("CMakeLists.txt", "toolchain-aarch64.cmake"):

@@ -26,6 +26,8 @@ from stepmpc.config.tsc import generated_settings, generated_settings_digest
 from stepmpc.model import SIDES, RobotModel, urdf_text
 from stepmpc.tsc_abi import constraint_blocks, decision_blocks, parameter_blocks, size
 
+from .c_header import define_array, offset_defines
+
 CODEGEN_DIR = Path(__file__).resolve().parent
 C_TEMPLATES = CODEGEN_DIR / "c"
 DAQP_DIR = CODEGEN_DIR / "third_party" / "daqp"
@@ -107,12 +109,6 @@ def dimensions(model: RobotModel) -> dict[str, int]:
             "n_constraints": size(constraint_blocks(nj))}
 
 
-def _define_array(name: str, values, per_line: int = 6) -> list[str]:
-    values = [repr(float(v)) for v in values]
-    return [f"#define {name} {{ \\", *[f"    {', '.join(values[i:i + per_line])}, \\"
-                                      for i in range(0, len(values), per_line)], "}"]
-
-
 def dims_header(fn, config: Config, model: RobotModel, record: dict) -> str:
     from .tsc_formulation import TSC_INFINITY
 
@@ -134,16 +130,14 @@ def dims_header(fn, config: Config, model: RobotModel, record: dict) -> str:
         f"#define STEPMPC_TSC_DAQP_PRIMAL_TOL {daqp.primal_tol!r}",
         f"#define STEPMPC_TSC_DAQP_ITER_LIMIT {daqp.max_iter}",
         "/* Effort limits, N m, actuated joint order (config/robot.toml) */",
-        *_define_array("STEPMPC_TSC_TAU_MAX", [j.effort_limit for j in model.robot.actuated_joints]),
+        *define_array("STEPMPC_TSC_TAU_MAX", [j.effort_limit for j in model.robot.actuated_joints]),
         "/* stepmpc.config.tsc.generated_settings_digest of the settings this was generated from */",
         f'#define STEPMPC_TSC_SETTINGS_DIGEST "{generated_settings_digest(config.robot, config.tsc)}"',
         "", "/* Offsets into the parameter vector p (stepmpc/tsc_abi.py) */",
     ]
-    lines += [f"#define STEPMPC_TSC_P_{b.name.upper()} {b.offset}  /* {b.shape} */"
-              for b in parameter_blocks(nj).values()]
+    lines += offset_defines("STEPMPC_TSC_P", parameter_blocks(nj).values())
     lines += ["", "/* Offsets into the decision vector z */"]
-    lines += [f"#define STEPMPC_TSC_Z_{b.name.upper()} {b.offset}  /* {b.shape} */"
-              for b in decision_blocks(nj).values()]
+    lines += offset_defines("STEPMPC_TSC_Z", decision_blocks(nj).values())
     lines += ["", "/* First row and row count of each constraint block of A */"]
     for b in constraint_blocks(nj).values():
         lines += [f"#define STEPMPC_TSC_ROWS_{b.name.upper()} {b.offset}",

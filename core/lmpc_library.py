@@ -13,9 +13,12 @@ checkout's generated/ and build/, or for an installed package the user's.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 from pathlib import Path
+
+import numpy as np
 
 from . import paths
 
@@ -27,6 +30,46 @@ LIBRARIES = {"lmpc": "libstepmpc_lmpc.so", "tsc": "libstepmpc_tsc.so"}  # by sol
 class LibraryNotBuilt(RuntimeError):
     """No usable library of a generated solver: none built from the current generated tree (the
     message names the command to run), or one that does not load or does not fit."""
+
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+class SolverLibrary:
+    """A generated solver's shared library, loaded, with the layout functions its C API shares
+    (generated/include/stepmpc_lmpc.h, stepmpc_tsc.h): PREFIX_dimension(i), PREFIX_workspace_size()
+    in bytes and PREFIX_offset(block), a block's byte offset in the workspace. `title` names the
+    solver in errors ("LMPC", "TSC"); LibraryNotBuilt if the file does not load."""
+
+    def __init__(self, path: Path, prefix: str, title: str):
+        try:
+            self.lib = ctypes.CDLL(str(path))
+        except OSError as err:
+            raise LibraryNotBuilt(f"cannot load the {title} library {path}: {err}") from None
+        self._dimension = getattr(self.lib, f"{prefix}_dimension")
+        self._dimension.restype = ctypes.c_int
+        self._workspace_size = getattr(self.lib, f"{prefix}_workspace_size")
+        self._workspace_size.restype = ctypes.c_ulong
+        self._offset = getattr(self.lib, f"{prefix}_offset")
+        self._offset.restype = ctypes.c_long
+        self._offset.argtypes = [ctypes.c_int]
+
+    def dimensions(self, count: int) -> tuple[int, ...]:
+        """PREFIX_dimension(0 .. count-1): what each index means is the solver's header's."""
+        return tuple(self._dimension(i) for i in range(count))
+
+    def offset(self, block: int) -> int:
+        """Byte offset of workspace block `block` (the header's enumeration)."""
+        return self._offset(block)
+
+    def new_workspace(self) -> ctypes.Array:
+        """A zeroed buffer of the workspace's size, for the solver's init."""
+        return ctypes.create_string_buffer(self._workspace_size())
+
+    def view(self, workspace: ctypes.Array, block: int, *shape: int) -> np.ndarray:
+        """A float64 array of `shape` over workspace block `block`, sharing its memory (C order)."""
+        ptr = ctypes.cast(ctypes.addressof(workspace) + self._offset(block), _DOUBLE_P)
+        return np.ctypeslib.as_array(ptr, shape=shape)
 
 
 def generated_dir(source: Path | None = None) -> Path:

@@ -23,7 +23,7 @@ import numpy as np
 
 from stepmpc.lmpc_abi import (N_INPUT, N_STATE, LmpcParameters, LmpcSolution, LmpcStatus, check_parameter_ranges,
                               parameter_blocks, size)
-from stepmpc.lmpc_library import LibraryNotBuilt, current_library
+from stepmpc.lmpc_library import SolverLibrary, current_library
 
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -36,27 +36,19 @@ class LmpcSolver:
 
     def __init__(self, library_path: Path | None = None):
         self.library_path = Path(library_path) if library_path is not None else current_library()
-        try:
-            lib = ctypes.CDLL(str(self.library_path))
-        except OSError as err:
-            raise LibraryNotBuilt(f"cannot load the LMPC library {self.library_path}: {err}") from None
-        lib.stepmpc_lmpc_dimension.restype = ctypes.c_int
-        lib.stepmpc_lmpc_workspace_size.restype = ctypes.c_ulong
-        lib.stepmpc_lmpc_offset.restype = ctypes.c_long
-        lib.stepmpc_lmpc_offset.argtypes = [ctypes.c_int]
-        dims = [lib.stepmpc_lmpc_dimension(i) for i in range(6)]
-        self.horizon, self.n_parameters, self.n_variables, self.n_constraints, self.nnz_p, self.nnz_a = dims
+        solver = SolverLibrary(self.library_path, "stepmpc_lmpc", "LMPC")
+        lib = solver.lib
+        self.horizon, self.n_parameters, self.n_variables, self.n_constraints, self.nnz_p, self.nnz_a = (
+            solver.dimensions(6))
         if self.n_parameters != size(parameter_blocks(self.horizon)):
             raise RuntimeError(f"{self.library_path} does not match stepmpc.lmpc_abi: regenerate")
         self._lib = lib
         self._blocks = parameter_blocks(self.horizon)
-        self._ws = ctypes.create_string_buffer(lib.stepmpc_lmpc_workspace_size())
-        base = ctypes.addressof(self._ws)
-        ws = ctypes.c_void_p(base)
+        self._ws = solver.new_workspace()
+        ws = ctypes.c_void_p(ctypes.addressof(self._ws))
 
         def view(which: int, count: int) -> np.ndarray:
-            ptr = ctypes.cast(base + lib.stepmpc_lmpc_offset(which), _DOUBLE_P)
-            return np.ctypeslib.as_array(ptr, shape=(count,))
+            return solver.view(self._ws, which, count)
 
         n, nz, nc = self.horizon, self.n_variables, self.n_constraints
         self._p = view(0, self.n_parameters)

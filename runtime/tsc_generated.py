@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.config.tsc import TscConfig, generated_settings_digest
-from stepmpc.lmpc_library import LibraryNotBuilt, current_library
+from stepmpc.lmpc_library import LibraryNotBuilt, SolverLibrary, current_library
 from stepmpc.model import SIDES, RobotModel
 from stepmpc.tsc_abi import constraint_blocks, decision_blocks, parameter_blocks, size
 
@@ -49,18 +49,12 @@ class GeneratedTsc:
 
     def __init__(self, model: RobotModel, cfg: TscConfig, library_path: Path | None = None):
         self.library_path = Path(library_path) if library_path is not None else current_library(solver="tsc")
-        try:
-            lib = ctypes.CDLL(str(self.library_path))
-        except OSError as err:
-            raise LibraryNotBuilt(f"cannot load the TSC library {self.library_path}: {err}") from None
-        lib.stepmpc_tsc_dimension.restype = ctypes.c_int
-        lib.stepmpc_tsc_workspace_size.restype = ctypes.c_ulong
-        lib.stepmpc_tsc_offset.restype = ctypes.c_long
-        lib.stepmpc_tsc_offset.argtypes = [ctypes.c_int]
+        solver = SolverLibrary(self.library_path, "stepmpc_tsc", "TSC")
+        lib = solver.lib
         lib.stepmpc_tsc_settings_digest.restype = ctypes.c_char_p
         nj = model.n_joints
         self.nq, self.nv, self.n_joints, self.n_parameters, self.n, self.m = (
-            lib.stepmpc_tsc_dimension(i) for i in range(6))
+            solver.dimensions(6))
         expected = (model.nq, model.nv, nj, size(parameter_blocks(nj)), size(decision_blocks(nj)),
                     size(constraint_blocks(nj)))
         if (self.nq, self.nv, self.n_joints, self.n_parameters, self.n, self.m) != expected:
@@ -72,22 +66,19 @@ class GeneratedTsc:
         self.model = model
         self.cfg = cfg
         self._lib = lib
-        self._ws = ctypes.create_string_buffer(lib.stepmpc_tsc_workspace_size())
-        base = ctypes.addressof(self._ws)
-        ws = ctypes.c_void_p(base)
+        self._ws = solver.new_workspace()
+        ws = ctypes.c_void_p(ctypes.addressof(self._ws))
         if lib.stepmpc_tsc_init(ws) != 0:
             raise MemoryError("stepmpc_tsc_init: out of memory")
         weakref.finalize(self, _release, lib, self._ws)  # DAQP's workspace, allocated by init
 
         def view(which: int, *shape: int) -> np.ndarray:
-            ptr = ctypes.cast(base + lib.stepmpc_tsc_offset(which), _DOUBLE_P)
-            return np.ctypeslib.as_array(ptr, shape=shape)
+            return solver.view(self._ws, which, *shape)
 
         n, m = self.n, self.m
         self._q, self._v, self._p = view(0, self.nq), view(1, self.nv), view(2, self.n_parameters)
         # q, v and p follow one another in the workspace (stepmpc_tsc.h): one view checks all three.
-        if (lib.stepmpc_tsc_offset(1) - lib.stepmpc_tsc_offset(0) != 8 * self.nq
-                or lib.stepmpc_tsc_offset(2) - lib.stepmpc_tsc_offset(1) != 8 * self.nv):
+        if solver.offset(1) - solver.offset(0) != 8 * self.nq or solver.offset(2) - solver.offset(1) != 8 * self.nv:
             raise LibraryNotBuilt(f"{self.library_path}: q, v and p are not contiguous in the workspace")
         self._inputs = view(0, self.nq + self.nv + self.n_parameters)
         self._qp = {"P": view(3, n, n), "f": view(4, n), "A": view(5, m, n), "l": view(6, m), "u": view(7, m),

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash c19a4f7726051d071fb800bea7b69595908378b1e8308a2dd0499ef4bcfabce6. */
+ * Input hash d2f7931fc6d41b9ffba624c468cca934b3eef9c9b3cfee6bf7e83b471b2aab54. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -10,51 +10,27 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
+#include "problem_file.h"
 #include "stepmpc_lmpc.h"
 
 static stepmpc_lmpc_workspace ws;
 
-static double now_us(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return 1e6 * (double)t.tv_sec + 1e-3 * (double)t.tv_nsec;
-}
-
-static int by_value(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 int main(int argc, char **argv) {
-    FILE *in, *out;
+    FILE *out;
     double *params, *times, *record;
     double x[(STEPMPC_LMPC_N + 1) * STEPMPC_LMPC_NX], u[STEPMPC_LMPC_N * STEPMPC_LMPC_NU], s1[3], s2[3];
-    long size, k, count;
+    double median_us;
+    long k, count;
     if (argc != 3) {
         fprintf(stderr, "usage: %s PARAMS.bin SOLUTIONS.bin\n", argv[0]);
         return 1;
     }
-    in = fopen(argv[1], "rb");
-    if (!in) { fprintf(stderr, "lmpc_test: cannot read %s\n", argv[1]); return 1; }
-    fseek(in, 0, SEEK_END);
-    size = ftell(in);
-    fseek(in, 0, SEEK_SET);
-    if (size <= 0 || size % (long)(STEPMPC_LMPC_NP * sizeof(double)) != 0) {
-        fprintf(stderr, "lmpc_test: %s holds %ld bytes, not a multiple of %d parameters\n", argv[1], size,
-                STEPMPC_LMPC_NP);
-        return 1;
-    }
-    count = size / (long)(STEPMPC_LMPC_NP * sizeof(double));
-    params = malloc((size_t)size);
+    params = read_problems("lmpc_test", argv[1], STEPMPC_LMPC_NP, &count);
+    if (!params) return 1;
     times = malloc((size_t)count * sizeof(double));
     record = malloc((size_t)(2 + STEPMPC_LMPC_NZ) * sizeof(double));
-    if (!params || !times || !record || fread(params, 1, (size_t)size, in) != (size_t)size) {
-        fprintf(stderr, "lmpc_test: cannot load %s\n", argv[1]);
-        return 1;
-    }
-    fclose(in);
+    if (!times || !record) { fprintf(stderr, "lmpc_test: out of memory\n"); return 1; }
     out = fopen(argv[2], "wb");
     if (!out) { fprintf(stderr, "lmpc_test: cannot write %s\n", argv[2]); return 1; }
     stepmpc_lmpc_init(&ws);
@@ -70,8 +46,8 @@ int main(int argc, char **argv) {
         fwrite(record, sizeof(double), 2 + STEPMPC_LMPC_NZ, out);
     }
     fclose(out);
-    qsort(times, (size_t)count, sizeof(double), by_value);
-    printf("{\"problems\": %ld, \"median_us\": %.3f, \"p99_us\": %.3f}\n", count, times[count / 2],
+    median_us = sorted_median(times, count);
+    printf("{\"problems\": %ld, \"median_us\": %.3f, \"p99_us\": %.3f}\n", count, median_us,
            times[(long)(0.99 * (double)(count - 1))]);
     free(params);
     free(times);

@@ -12,8 +12,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
+#include "problem_file.h"
 #include "stepmpc_tsc.h"
 
 #define PROBLEM_SIZE (STEPMPC_TSC_NQ + STEPMPC_TSC_NV + STEPMPC_TSC_NP)
@@ -21,50 +21,20 @@
 
 static stepmpc_tsc_workspace ws;
 
-static double now_us(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return 1e6 * (double)t.tv_sec + 1e-3 * (double)t.tv_nsec;
-}
-
-static int by_value(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static double median(double *values, long count) {
-    qsort(values, (size_t)count, sizeof(double), by_value);
-    return values[count / 2];
-}
-
 int main(int argc, char **argv) {
-    FILE *in, *out;
-    double *problems, *times, *fill, *solve, record[RECORD_SIZE], p99;
-    long size, k, count;
+    FILE *out;
+    double *problems, *times, *fill, *solve, record[RECORD_SIZE], median_us;
+    long k, count;
     if (argc != 3) {
         fprintf(stderr, "usage: %s PROBLEMS.bin RESULTS.bin\n", argv[0]);
         return 1;
     }
-    in = fopen(argv[1], "rb");
-    if (!in) { fprintf(stderr, "tsc_test: cannot read %s\n", argv[1]); return 1; }
-    fseek(in, 0, SEEK_END);
-    size = ftell(in);
-    fseek(in, 0, SEEK_SET);
-    if (size <= 0 || size % (long)(PROBLEM_SIZE * sizeof(double)) != 0) {
-        fprintf(stderr, "tsc_test: %s holds %ld bytes, not a multiple of %d doubles\n", argv[1], size,
-                PROBLEM_SIZE);
-        return 1;
-    }
-    count = size / (long)(PROBLEM_SIZE * sizeof(double));
-    problems = malloc((size_t)size);
+    problems = read_problems("tsc_test", argv[1], PROBLEM_SIZE, &count);
+    if (!problems) return 1;
     times = malloc((size_t)count * sizeof(double));
     fill = malloc((size_t)count * sizeof(double));
     solve = malloc((size_t)count * sizeof(double));
-    if (!problems || !times || !fill || !solve || fread(problems, 1, (size_t)size, in) != (size_t)size) {
-        fprintf(stderr, "tsc_test: cannot load %s\n", argv[1]);
-        return 1;
-    }
-    fclose(in);
+    if (!times || !fill || !solve) { fprintf(stderr, "tsc_test: out of memory\n"); return 1; }
     out = fopen(argv[2], "wb");
     if (!out) { fprintf(stderr, "tsc_test: cannot write %s\n", argv[2]); return 1; }
     if (stepmpc_tsc_init(&ws) != 0) { fprintf(stderr, "tsc_test: out of memory\n"); return 1; }
@@ -87,10 +57,10 @@ int main(int argc, char **argv) {
     }
     fclose(out);
     stepmpc_tsc_free(&ws);
-    qsort(times, (size_t)count, sizeof(double), by_value);
-    p99 = times[(long)(0.99 * (double)(count - 1))];
+    median_us = sorted_median(times, count);
     printf("{\"problems\": %ld, \"median_us\": %.3f, \"p99_us\": %.3f, \"fill_median_us\": %.3f, "
-           "\"solve_median_us\": %.3f}\n", count, times[count / 2], p99, median(fill, count), median(solve, count));
+           "\"solve_median_us\": %.3f}\n", count, median_us, times[(long)(0.99 * (double)(count - 1))],
+           sorted_median(fill, count), sorted_median(solve, count));
     free(problems);
     free(times);
     free(fill);
