@@ -152,7 +152,7 @@ def build_tsc_qp(model: RobotModel, cfg: TscConfig) -> ca.Function:
     # Constraints (TaskSpaceController._constraints).
     contact = cfg.contact
     foot = model.robot.foot
-    cone = ca.sparsify(ca.DM(line_foot_cone(contact.friction, foot.toe_length, foot.heel_length)))
+    cone = ca.sparsify(ca.DM(line_foot_cone(contact.friction, foot.toe_length, foot.heel_length, contact.cop_margin)))
     tau_max = np.array([j.effort_limit for j in model.robot.actuated_joints])
     h, c = terms["H"], terms["C"]
     a = ca.SX(m, n)

@@ -15,11 +15,17 @@ CONTACT_ROWS = (0, 1, 2, 4, 5)  # foot-frame rows of a line contact: no roll (Di
 CONE_ROWS = 12
 
 
-def line_foot_cone(friction: float, toe_length: float, heel_length: float) -> np.ndarray:
+def line_foot_cone(friction: float, toe_length: float, heel_length: float, cop_margin: float = 0.0) -> np.ndarray:
     """The 12 x 6 matrix C of the line-foot contact wrench cone in the foot frame {F} (Ding et al.
     2022, eq. (12), (13)), for wF = [fx, fy, fz, mx, my, mz]: row 0 is fz (bounded by
-    [fz_min, fz_max]), row 5 is mx (= 0), every other row reads C_i wF <= 0 (see `cone_bounds`)."""
-    mu, lt, lh = friction, toe_length, heel_length
+    [fz_min, fz_max]), row 5 is mx (= 0), every other row reads C_i wF <= 0 (see `cone_bounds`).
+    `cop_margin` (m) moves the toe and heel points of eq. (12)-(13) that far toward the ankle, so the
+    centre of pressure stays inside the sole (0: the paper's cone); ValueError unless it is below
+    both lengths."""
+    if not 0.0 <= cop_margin < min(toe_length, heel_length):
+        raise ValueError(f"cop_margin {cop_margin} m must be >= 0 and below the toe and heel lengths "
+                         f"({toe_length} m, {heel_length} m)")
+    mu, lt, lh = friction, toe_length - cop_margin, heel_length - cop_margin
     c = np.zeros((CONE_ROWS, WRENCH))
     c[0] = [0, 0, 1, 0, 0, 0]
     c[1] = [1, 0, -mu, 0, 0, 0]  # fx <= mu fz

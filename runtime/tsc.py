@@ -127,7 +127,7 @@ class TaskSpaceController:
         self.cols_wrench = {side: slice(self.nv + WRENCH * i, self.nv + WRENCH * (i + 1))
                             for i, side in enumerate(SIDES)}
         foot = model.robot.foot
-        self.cone = line_foot_cone(cfg.contact.friction, foot.toe_length, foot.heel_length)
+        self.cone = line_foot_cone(cfg.contact.friction, foot.toe_length, foot.heel_length, cfg.contact.cop_margin)
         self.tau_max = np.array([j.effort_limit for j in model.robot.actuated_joints])
         # The structural non-zeros of A and of P's upper triangle (see `_structure`): OSQP is
         # given the dense buffers' entries on these patterns; DAQP the dense buffers themselves.

@@ -46,6 +46,8 @@ class ContactModel:
     fz_min: float = field(metadata=check(ge=0.0, unit="N", doc="least normal force of a stance foot"))
     fz_max: float = field(metadata=check(gt=0.0, unit="N", doc="F_z^max of eq. (12)"))
     damping: float = field(metadata=check(ge=0.0, unit="1/s", doc="Jc qdd = -Jcdot qd - damping Jc qd"))
+    cop_margin: float = field(metadata=check(ge=0.0, lt=0.05, unit="m",
+                                             doc="CoP kept this far inside the toe and heel (0: eq. (12)-(13))"))
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash d2f7931fc6d41b9ffba624c468cca934b3eef9c9b3cfee6bf7e83b471b2aab54. */
+ * Input hash 646aa874563ae87beca416282518ec62b33fae4c781bf28d25a92536cabd918c. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

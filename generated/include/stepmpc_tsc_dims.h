@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash d2f7931fc6d41b9ffba624c468cca934b3eef9c9b3cfee6bf7e83b471b2aab54. */
+ * Input hash 646aa874563ae87beca416282518ec62b33fae4c781bf28d25a92536cabd918c. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
@@ -20,7 +20,7 @@
     144.0, 68.0, 34.0, 34.0, 34.0, 55.0, \
 }
 /* stepmpc.config.tsc.generated_settings_digest of the settings this was generated from */
-#define STEPMPC_TSC_SETTINGS_DIGEST "e9daceda141ee5a66d78586c6ee75cf78f895676be15509eaa969fe86731f413"
+#define STEPMPC_TSC_SETTINGS_DIGEST "fe86d0781d124dee6f2b552b015aa29f0804176f3dd3266cbf4861c7355e832e"
 
 /* Offsets into the parameter vector p (stepmpc/tsc_abi.py) */
 #define STEPMPC_TSC_P_COM_POSITION 0  /* (3,) */

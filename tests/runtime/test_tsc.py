@@ -100,6 +100,23 @@ def test_line_foot_cone_accepts_heel_toe_forces_inside_friction_and_refuses_othe
     assert np.any(cone @ wrench > 1e-6)
 
 
+
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_the_cop_margin_keeps_the_centre_of_pressure_that_far_inside_the_toe_and_heel(robot, margin):
+    foot = robot.foot
+    cone = line_foot_cone(0.6, foot.toe_length, foot.heel_length, cop_margin=margin)
+    pitch_rows = cone[[6, 7]]  # the m_y rows: the CoP along the foot, x_cop = -m_y / f_z
+    for x_cop, inside in [(foot.toe_length - margin, True), (foot.toe_length - margin + 1e-3, False),
+                          (-foot.heel_length + margin, True), (-foot.heel_length + margin - 1e-3, False)]:
+        wrench = np.array([0.0, 0.0, 100.0, 0.0, -100.0 * x_cop, 0.0])
+        assert bool(np.all(pitch_rows @ wrench <= 1e-9)) == inside, x_cop
+
+
+@pytest.mark.parametrize("margin", [-0.001, 0.05])
+def test_a_cop_margin_outside_the_sole_is_refused(robot, margin):
+    with pytest.raises(ValueError, match="cop_margin"):
+        line_foot_cone(0.6, robot.foot.toe_length, robot.foot.heel_length, cop_margin=margin)
+
 def test_standing_robot_gets_gravity_compensating_torques(robot_model, tsc):
     q = robot_model.nominal_configuration.copy()
     v = np.zeros(robot_model.nv)
