@@ -90,9 +90,10 @@ def test_recovers_from_the_papers_push(tmp_path):
 
 
 def test_a_runtime_that_disarms_itself_reports_a_disarm_fall_with_its_time(tmp_path, monkeypatch):
-    # A TSC that can never converge (OSQP, 10 iterations to 1e-12): every QP fails, and the node
-    # disarms at the 50th failure in a row, 0.1 s in at 500 Hz.
-    monkeypatch.setenv(OVERRIDES_ENV, json.dumps(['tsc.solver.backend="osqp"', "tsc.solver.osqp.max_iter=10",
+    # A TSC that can never converge (the Python TSC with OSQP, 10 iterations to 1e-12): every QP
+    # fails, and the node disarms at the 50th failure in a row, 0.1 s in at 500 Hz.
+    monkeypatch.setenv(OVERRIDES_ENV, json.dumps(['tsc.implementation="python"', 'tsc.solver.backend="osqp"',
+                                                  "tsc.solver.osqp.max_iter=10",
                                                   "tsc.solver.osqp.eps_abs=1e-12", "tsc.solver.osqp.eps_rel=1e-12"]))
     summary = run_session("stand", CONTROLLER, out_dir=tmp_path, duration=2.0, plots=False, progress=None)
     assert not summary["survived"]

@@ -42,7 +42,9 @@ def test_the_slope_estimated_at_every_touchdown_is_within_a_degree_on_the_8_degr
     assert result.fall is None, result.fall
     assert result.com[-1, 0] > 1.0  # it climbed
     degrees = np.degrees(np.abs(errors))
-    assert len(degrees) >= 15, degrees
+    # 14-28 touchdowns wholly on the slope in these 8 s: cp-bounded steps least often (median step
+    # 0.18 s with the exact TSC, 0.16 s with OSQP, whose torque errors kept AGF's K higher).
+    assert len(degrees) >= 12, degrees
     assert np.median(degrees) < 0.3, degrees
     assert degrees.max() < MAX_SLOPE_ERROR_DEG[strategy], degrees
     # Without a flat-ground prior the estimate follows the climb (leg odometry: it drifts slowly).
