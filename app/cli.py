@@ -15,6 +15,7 @@ import signal
 import sys
 
 from stepmpc.config import ConfigError
+from stepmpc.link import LinkError
 from stepmpc.lmpc_library import LibraryNotBuilt
 
 COMMAND_MODULES = [
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"stepmpc: configuration error: {err}", file=sys.stderr)
         return 2
-    except LibraryNotBuilt as err:
+    except (LibraryNotBuilt, LinkError) as err:
         print(f"stepmpc: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

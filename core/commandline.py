@@ -31,6 +31,13 @@ def pin_to_cpu(cpu: int | None) -> None:
     os.sched_setaffinity(0, {cpu})
 
 
+def check_seed(seed: int, flag: str = "--seed") -> int:
+    """A noise seed given on the command line: an integer >= 0 (NumPy's generators take no other)."""
+    if seed < 0:
+        raise ConfigError("command line", flag, f"must be >= 0 (got {seed})")
+    return seed
+
+
 def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubParsersAction:
     """The `bench` command group's subparsers, created by whichever module asks first, so that
     several packages can each add `bench <name>` without conflicting."""

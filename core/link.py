@@ -24,6 +24,7 @@ Key expressions (ROBOT is the robot id of [link]):
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -66,10 +67,25 @@ def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequ
     return config
 
 
+class LinkError(RuntimeError):
+    """A Zenoh session could not be opened: a malformed endpoint, or one already in use."""
+
+
+def _zenoh_reason(err: Exception) -> str:
+    """Zenoh's message without the Rust source locations it appends."""
+    text = str(err)
+    quoted = re.search(r'msg: "(.*?)"', text)
+    return re.sub(r" at /\S+\.rs:\d+\.?", "", quoted.group(1) if quoted else text)
+
+
 def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
                  low_latency: bool = True) -> zenoh.Session:
-    """Open a Zenoh session (see `session_config`)."""
-    return zenoh.open(session_config(mode, listen, connect, low_latency))
+    """Open a Zenoh session (see `session_config`); LinkError saying why it cannot be."""
+    try:
+        return zenoh.open(session_config(mode, listen, connect, low_latency))
+    except zenoh.ZError as err:
+        raise LinkError(f"cannot open a Zenoh {mode} session listening on {list(listen)}, connecting to "
+                        f"{list(connect)}: {_zenoh_reason(err)}") from None
 
 
 def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequence[str] = ()) -> zenoh.Session:

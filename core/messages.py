@@ -4,7 +4,7 @@ This module is the contract between the two processes: both import it, nothing e
 link. Units SI; frames x forward, y left, z up. Joint vectors have `N_JOINTS` entries in
 `RobotConfig.actuated_joint_names` order. The IMU frame is the torso (base link) frame.
 
-Wire format (`encode` / `decode`): a 32-byte little-endian header, then the payload.
+Wire format (`encode` / `decode`): a 32-byte little-endian header, the payload, then a CRC-32.
 
     offset size  field
     0      4     magic b"SMPC"
@@ -17,15 +17,19 @@ Wire format (`encode` / `decode`): a 32-byte little-endian header, then the payl
     24     8     timestamp, s (the message's `hw_time`, or 0.0), float64
     32     ...   payload: the message's other fields in declaration order, packed without
                  padding; int fields int64, float fields and arrays float64 (row-major), bools uint8
+    32+size 4    CRC-32 (IEEE 802.3, as zlib.crc32) of every byte before it, uint32
 
-`decode` refuses with a `MessageError` (a ValueError naming what is wrong) a wrong magic,
-version, kind, robot id or size, and any NaN or infinity; it never returns a partial message.
+`decode` refuses with a `MessageError` (a ValueError naming what is wrong) a wrong magic or
+version, a checksum that does not match (checked before anything else is read), a wrong kind,
+robot id or size, and any NaN or infinity; it never returns a partial message. The CRC catches
+corruption, not forgery: that is the link's access control.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import struct
+import zlib
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
@@ -68,7 +72,7 @@ class JointCommand:
     """What the controller sends each tick, as motor drivers accept it:
     tau = tau_ff + kp (q_des - q) + kd (qd_des - qd), saturated at the actuator limits."""
 
-    seq: int = 0  # controller's counter; in lockstep it equals the sensor seq it answers
+    seq: int = 0  # the seq of the sensor packet it answers (the hardware's acceptance rules: README, "Faults")
     tau_ff: np.ndarray = _zeros()  # N m
     q_des: np.ndarray = _zeros()  # rad
     qd_des: np.ndarray = _zeros()  # rad/s
@@ -126,8 +130,10 @@ class OracleState:
 
 
 class ArmAction(IntEnum):
+    """What an ArmRequest asks; the hardware refuses (and counts) any other value."""
+
     DISARM = 0
-    ARM = 1  # enable the drivers (also the explicit re-arm after a watchdog trip)
+    ARM = 1  # enable the drivers (also the explicit re-arm after a watchdog trip); resets command acceptance
 
 
 @dataclass
@@ -147,16 +153,23 @@ class EmulatorStatus:
     drive_mode: int = DriveMode.DISARMED
     watchdog_trips: int = 0  # times the watchdog switched the drives to damping
     deadline_misses: int = 0  # ticks without a fresh command (realtime); previous command held
-    rejected_messages: int = 0  # malformed packets refused (wrong version, size, robot id, NaN/inf)
+    rejected_messages: int = 0  # frames refused undecoded (magic, version, checksum, kind, robot id, size, NaN/inf)
+    # Well-formed commands and arm requests the hardware refused, by reason (README, "Faults"):
+    refused_future: int = 0  # commands naming a sensor packet not sent yet
+    refused_stale: int = 0  # commands naming a packet older than the watchdog timeout
+    refused_repeated: int = 0  # commands not newer than the last accepted one (duplicates, backward seq)
+    refused_invalid: int = 0  # commands the drivers cannot take (negative gains)
+    refused_arm: int = 0  # arm requests with an unknown action
     last_command_seq: int = -1
     fallen: bool = False
     fall_time: float = -1.0  # s, -1 while standing
 
 
 # ---------------------------------------------------------------------------- wire codec
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the CRC-32 trailer, EmulatorStatus's refusal counts
 MAGIC = b"SMPC"
 HEADER = struct.Struct("<4sHHHHIqd")
+CHECKSUM = struct.Struct("<I")  # the trailer: CRC-32 of the header and payload
 # Message kind numbers on the wire; never renumber (add new kinds at the end).
 KINDS: dict[type, int] = {SensorPacket: 1, JointCommand: 2, VelocityCommand: 3, GroundTruth: 4,
                           OracleState: 5, ArmRequest: 6, EmulatorStatus: 7}
@@ -164,7 +177,8 @@ _HEADER_FIELDS = ("seq", "hw_time")
 
 
 class MessageError(ValueError):
-    """A packet was refused. `reason` is one of: magic, version, kind, robot_id, size, non_finite."""
+    """A packet was refused. `reason` is one of: magic, version, checksum, kind, robot_id, size,
+    non_finite."""
 
     def __init__(self, reason: str, detail: str):
         self.reason = reason
@@ -196,7 +210,12 @@ _BY_NUMBER = {number: cls for cls, number in KINDS.items()}
 
 def wire_size(cls: type) -> int:
     """Bytes on the wire for one message of class `cls`."""
-    return HEADER.size + _DTYPES[cls].itemsize
+    return HEADER.size + _DTYPES[cls].itemsize + CHECKSUM.size
+
+
+def seal(frame: bytes) -> bytes:
+    """`frame` (a header and a payload) with its CRC-32 trailer appended."""
+    return frame + CHECKSUM.pack(zlib.crc32(frame))
 
 
 def encode(msg: Any, robot_id: int = 0) -> bytes:
@@ -208,32 +227,37 @@ def encode(msg: Any, robot_id: int = 0) -> bytes:
         payload[name] = getattr(msg, name)
     header = HEADER.pack(MAGIC, SCHEMA_VERSION, KINDS[cls], robot_id, 0, dtype.itemsize, int(msg.seq),
                          float(getattr(msg, "hw_time", 0.0)))
-    return header + payload.tobytes()
+    return seal(header + payload.tobytes())
 
 
 def decode(kind: type, data: bytes, robot_id: int | None = None) -> Any:
     """A message of class `kind` from wire bytes; `robot_id`, if given, must match.
     Raises MessageError saying what is wrong."""
     data = bytes(data)
-    if len(data) < HEADER.size:
-        raise MessageError("size", f"{len(data)} bytes is shorter than the {HEADER.size}-byte header")
+    if len(data) < HEADER.size + CHECKSUM.size:
+        raise MessageError("size", f"{len(data)} bytes is shorter than the {HEADER.size}-byte header and the "
+                                   f"{CHECKSUM.size}-byte checksum")
     magic, version, number, rid, _, size, seq, stamp = HEADER.unpack_from(data)
     if magic != MAGIC:
         raise MessageError("magic", f"expected {MAGIC!r}, got {magic!r}")
     if version != SCHEMA_VERSION:
         raise MessageError("version", f"schema version {version}, this build speaks {SCHEMA_VERSION}")
+    (checksum,) = CHECKSUM.unpack_from(data, len(data) - CHECKSUM.size)
+    body = data[:-CHECKSUM.size]
+    if zlib.crc32(body) != checksum:
+        raise MessageError("checksum", f"CRC-32 {zlib.crc32(body):#010x} of the frame, trailer says {checksum:#010x}")
     if number != KINDS[kind]:
         name = _BY_NUMBER[number].__name__ if number in _BY_NUMBER else f"unknown kind {number}"
         raise MessageError("kind", f"expected {kind.__name__}, got {name}")
     if robot_id is not None and rid != robot_id:
         raise MessageError("robot_id", f"packet for robot {rid}, this is robot {robot_id}")
     dtype = _DTYPES[kind]
-    if size != dtype.itemsize or len(data) != HEADER.size + dtype.itemsize:
+    if size != dtype.itemsize or len(body) != HEADER.size + dtype.itemsize:
         raise MessageError("size", f"{kind.__name__} payload must be {dtype.itemsize} bytes "
-                                   f"(header says {size}, packet carries {len(data) - HEADER.size})")
+                                   f"(header says {size}, packet carries {len(body) - HEADER.size})")
     if not np.isfinite(stamp):
         raise MessageError("non_finite", f"timestamp is {stamp}")
-    payload = np.frombuffer(data, dtype, count=1, offset=HEADER.size)[0]
+    payload = np.frombuffer(body, dtype, count=1, offset=HEADER.size)[0]
     values: dict[str, Any] = {"seq": int(seq)}
     if "hw_time" in {f.name for f in dataclasses.fields(kind)}:
         values["hw_time"] = float(stamp)

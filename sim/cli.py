@@ -6,10 +6,11 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
 import time
 
-from stepmpc.commandline import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
+from stepmpc.commandline import add_cpu_argument, bench_subparsers, check_seed, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 from stepmpc.realtime import RealtimeProcess
 
@@ -62,17 +63,26 @@ def run_sim(args) -> int:
 
     config = load_config(args.config)
     scenario = load_scenario(args.scenario, args.config)
+    check_seed(args.seed)
     pin_to_cpu(args.cpu)
     if args.duration is not None and not args.duration > 0:
-        raise ConfigError("--duration", "duration", f"must be > 0 s (got {args.duration})")
+        raise ConfigError("command line", "--duration", f"must be > 0 s (got {args.duration})")
+    # SIGTERM ends the run as SIGINT does (the log is written), and both do so even when this
+    # process was started with SIGINT ignored (a shell's background job: the log was lost).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler)
     emulator = Emulator(config, scenario, seed=args.seed, gui=args.gui)
     realtime = None
     if args.realtime:
         realtime = RealtimeProcess(config.hardware.realtime, "stepmpc sim")
         realtime.start()
-    with realtime.io_threads() if realtime is not None else contextlib.nullcontext():  # the node's Zenoh session
-        node = EmulatorNode(emulator, lockstep=not args.realtime, oracle=args.oracle, listen=args.listen,
-                            connect=args.connect, realtime=realtime)
+    try:
+        with realtime.io_threads() if realtime is not None else contextlib.nullcontext():  # the node's Zenoh session
+            node = EmulatorNode(emulator, lockstep=not args.realtime, oracle=args.oracle, listen=args.listen,
+                                connect=args.connect, realtime=realtime)
+    except BaseException:
+        emulator.close()
+        raise
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
@@ -88,7 +98,7 @@ def run_sim(args) -> int:
         outcome["scheduling"] = realtime.scheduling
     outcome["log"] = log
     print(json.dumps(outcome), flush=True)
-    return 0 if outcome["end"] != "no arm request" else 1
+    return 1 if outcome["end"] in ("no arm request", "controller gone") else 0
 
 
 def run_router(args) -> int:

@@ -13,10 +13,17 @@ n + latency_ticks, i.e. from packet n + latency_ticks to packet n + latency_tick
 reports in `last_command_seq` and `joint_torque` the command and torque applied in the tick that
 ended at k. Units SI; world frame x forward, y left, z up; joint vectors in
 `RobotConfig.actuated_joint_names` order.
+
+Command acceptance (`receive`). A command names, in its seq, the sensor packet it answers. The
+drivers take it only if that packet has been sent (seq not after the newest packet out), is no
+older than the watchdog timeout (an older answer would not have kept the watchdog fed), and is
+newer than the last command taken; arming forgets the last one taken. Every refusal is counted
+by reason in `refusals` ("future", "stale", "repeated", "invalid": the drivers cannot take it).
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -158,7 +165,7 @@ class Emulator:
         self.last_valid_tick = 0  # tick of the last valid command (or of arming)
         self.last_received_seq = -1
         self.watchdog_trips = 0
-        self.rejected_commands = 0
+        self.refusals: collections.Counter[str] = collections.Counter()  # refused commands by reason
         self.applied_torque = np.zeros(len(self.body.joint_ids))
         self.push_force = np.zeros(3)
         self.push_point = np.zeros(3)
@@ -192,10 +199,24 @@ class Emulator:
     def fallen(self) -> bool:
         return self.fall is not None
 
+    @property
+    def acceptance_window(self) -> int:
+        """How many ticks old the packet a command answers may be: the watchdog timeout's."""
+        return round(self.hw.watchdog_timeout * self.hw.tick_rate)
+
     def arm(self) -> None:
-        """Enable the drives (the explicit re-arm after a watchdog trip); the watchdog restarts."""
+        """Enable the drives (the explicit re-arm after a watchdog trip); the watchdog restarts,
+        and command acceptance forgets the last command taken."""
         self.drive_mode = DriveMode.ARMED
         self.last_valid_tick = self.seq
+        self.last_received_seq = -1
+
+    def damp(self) -> None:
+        """Trip the watchdog now: the drives damp the joints until re-armed."""
+        self.drive_mode = DriveMode.DAMPING
+        self.watchdog_trips += 1
+        self.active = None
+        self.pending.clear()
 
     def disarm(self) -> None:
         """No torque until the next `arm()`."""
@@ -203,25 +224,36 @@ class Emulator:
         self.active = None
         self.pending.clear()
 
-    def receive(self, command: JointCommand, tick: int | None = None) -> bool:
-        """A command arrives at hardware tick `tick` (default: the current one), before the next
-        tick is simulated; it acts from tick `tick + latency_ticks`. Stale ones (seq not newer
-        than the last), and ones the drivers cannot take (arrays of the wrong size, NaN or
-        infinity, negative gains) are refused and counted in `rejected_commands`. Returns
-        whether it was accepted."""
-        tick = self.seq if tick is None else tick
+    def refusal(self, command: JointCommand, tick: int) -> str | None:
+        """Why the drivers would refuse `command` arriving at tick `tick` (module docstring:
+        the acceptance rules), or None when they take it."""
+        if command.seq > tick:
+            return "future"
+        if command.seq < tick - self.acceptance_window:
+            return "stale"
         if command.seq <= self.last_received_seq:
-            return False
+            return "repeated"
         arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
         n = len(self.body.joint_ids)
         if (any(np.shape(a) != (n,) or not np.all(np.isfinite(a)) for a in arrays)
                 or np.any(command.kp < 0) or np.any(command.kd < 0)):
-            self.rejected_commands += 1
-            return False
+            return "invalid"
+        return None
+
+    def receive(self, command: JointCommand, tick: int | None = None) -> str | None:
+        """A command arrives at hardware tick `tick` (default: the current one; the newest
+        sensor packet out is packet `tick`), before the next tick is simulated; it acts from tick
+        `tick + latency_ticks`. Returns None when taken, else the reason it was refused (see
+        `refusal`; counted in `refusals`)."""
+        tick = self.seq if tick is None else tick
+        reason = self.refusal(command, tick)
+        if reason is not None:
+            self.refusals[reason] += 1
+            return reason
         self.last_received_seq = command.seq
         self.last_valid_tick = tick
         self.pending.append((tick + self.hw.latency_ticks, command))
-        return True
+        return None
 
     def _update_drive(self) -> None:
         """Make the newest command due at this tick active; trip the watchdog on silence."""
@@ -230,10 +262,7 @@ class Emulator:
         if self.drive_mode == DriveMode.ARMED:
             silence = (self.seq - self.last_valid_tick) * self.hw.tick_period
             if silence > self.hw.watchdog_timeout:
-                self.drive_mode = DriveMode.DAMPING
-                self.watchdog_trips += 1
-                self.active = None
-                self.pending.clear()
+                self.damp()
 
     def _joint_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """What the drivers apply now (their PD runs at the physics rate), N m, saturated."""

@@ -7,15 +7,19 @@ the drives or the fall change) and the ground truth (tools/ground_truth; at the 
 The session log has every one of them at every tick. Joint commands (hw/command) and
 arm requests (hw/arm): in lockstep they are decoded in Zenoh's thread as they arrive and queued;
 in realtime Zenoh's own queues hold them (`stepmpc.link.subscribe_queued`: they are in even while
-the tick loop holds the GIL) and the tick loop takes them at each deadline. Anything malformed is
-refused, counted and logged, never applied.
+the tick loop holds the GIL) and the tick loop takes them at each deadline. Anything malformed,
+any command the acceptance rules refuse (`stepmpc.sim.emulator`: future, stale, repeated,
+invalid) and any arm request with an unknown action is refused, counted by reason (the status,
+the outcome's `refusals`) and logged (fault/*), never applied.
 
 Until the first arm request the robot is held at tick 0 (as on a gantry) and packet 0 is
 re-published every 50 ms so a late subscriber still gets it. Then:
 
 - lockstep: tick n is simulated once a command with seq >= n has arrived, or after
-  `lockstep_timeout` (counted as a deadline miss); while waiting, packet n is re-published every
-  50 ms. A run is deterministic for a given seed.
+  `lockstep_timeout` (counted as a deadline miss, and the armed drives damp at once: the
+  controller is silent); while waiting, packet n is re-published every 50 ms. When nothing has
+  come from the controller for `controller_grace` after that, the run ends ("controller gone")
+  and the log is written. A run is deterministic for a given seed.
 - realtime: packet n goes out at wall time n / tick_rate after arming, and tick n's physics is
   simulated right after it (packet n + 1 then waits for its wall time). A command arriving
   before packet n + 1 goes out arrives at tick n; no command answering packet n by then is a
@@ -24,10 +28,14 @@ re-published every 50 ms so a late subscriber still gets it. Then:
   n), so that the packet goes out on time. With `realtime` settings (`stepmpc sim --realtime`:
   `stepmpc.realtime`, `[hardware.realtime]`) the garbage collector runs between tick n's physics
   and the sleep until packet n + 1.
+
+Deadline misses are counted on every tick with the drives armed or damping (in damping the
+runtime is expected to re-arm), never while disarmed (nothing is expected).
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import queue
 import threading
@@ -51,7 +59,8 @@ ARM_POLL_PERIOD = 0.001  # s, realtime: how often the node looks for the first a
 
 @dataclass
 class Counters:
-    rejected: int = 0
+    rejected: int = 0  # frames refused undecoded
+    refused_arm: int = 0  # arm requests with an unknown action
     deadline_misses: int = 0
     overruns: int = 0  # realtime: ticks the emulator itself started more than one period late
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -74,6 +83,7 @@ class EmulatorNode:
         self.inbox: queue.Queue = queue.Queue()
         self.run_wall_time: float | None = None  # s, from arming to the end of the run
         self.counters = Counters()
+        self._last_heard = time.perf_counter()  # when a command or an arm request last came
         self.recorder = SessionRecorder({
             "scenario": emulator.scenario.name, "seed": emulator.seed,
             "terrain": asdict(emulator.scenario.terrain),
@@ -140,22 +150,34 @@ class EmulatorNode:
                 with self.counters.lock:
                     self.counters.rejected += 1
                 self.recorder.fault(em.seq, item[1], item[2])
-            elif isinstance(item[1], ArmRequest):
-                if item[1].action == ArmAction.ARM:
-                    em.arm()
-                    self.recorder.event(em.seq, em.time, "armed")
-                else:
-                    em.disarm()
-                    self.recorder.event(em.seq, em.time, "disarmed")
+                continue
+            self._last_heard = time.perf_counter()
+            if isinstance(item[1], ArmRequest):
+                self._arm_request(item[1])
             else:
                 commands.append(item[1])
+
+    def _arm_request(self, request: ArmRequest) -> None:
+        em = self.emulator
+        if request.action == ArmAction.ARM:
+            em.arm()
+            self.recorder.event(em.seq, em.time, "armed")
+        elif request.action == ArmAction.DISARM:
+            em.disarm()
+            self.recorder.event(em.seq, em.time, "disarmed")
+        else:  # never guess: an unknown action once disarmed the drives and the robot fell
+            self.counters.refused_arm += 1
+            self.recorder.fault(em.seq, "arm_action", f"arm request {request.seq}: unknown action {request.action}")
 
     # -------------------------------------------------------------- outbound
     def _status(self) -> EmulatorStatus:
         em = self.emulator
+        refused = em.refusals
         return EmulatorStatus(seq=em.seq, hw_time=em.time, drive_mode=int(em.drive_mode),
                               watchdog_trips=em.watchdog_trips, deadline_misses=self.counters.deadline_misses,
-                              rejected_messages=self.counters.rejected + em.rejected_commands,
+                              rejected_messages=self.counters.rejected, refused_future=refused["future"],
+                              refused_stale=refused["stale"], refused_repeated=refused["repeated"],
+                              refused_invalid=refused["invalid"], refused_arm=self.counters.refused_arm,
                               last_command_seq=getattr(em, "applied_seq", -1), fallen=em.fallen,
                               fall_time=em.fall.time if em.fall else -1.0)
 
@@ -224,12 +246,12 @@ class EmulatorNode:
         tick = self._published_seq if tick is None else tick
         fresh = False
         for command in commands:
-            refused = em.rejected_commands
-            if em.receive(command, tick):
+            reason = em.receive(command, tick)
+            if reason is None:
                 self.recorder.record("command", command, arrival_tick=tick)
                 fresh = fresh or command.seq >= tick
-            elif em.rejected_commands > refused:
-                self.recorder.fault(em.seq, "drivers", f"command {command.seq} refused (negative gains)")
+            else:
+                self.recorder.fault(em.seq, reason, f"command {command.seq} arriving at tick {tick} refused")
         return fresh
 
     def run(self, duration: float | None = None) -> dict:
@@ -240,8 +262,11 @@ class EmulatorNode:
         n_ticks = int(round(duration * em.hw.tick_rate))
         packet = em.reset()
         self._publish_tick(packet)
-        if not self._wait_for_arm(packet):
-            return self._finish("no arm request")
+        try:
+            if not self._wait_for_arm(packet):
+                return self._finish("no arm request")
+        except KeyboardInterrupt:
+            return self._finish("interrupted")
         fresh = self._receive(self._pending)
         # The realtime tick loop's garbage collection is set up (a full collection) before the clock starts.
         with self.realtime.tick_loop() if self.realtime is not None else contextlib.nullcontext():
@@ -268,8 +293,13 @@ class EmulatorNode:
                 next_republish += REPUBLISH_PERIOD
         return fresh
 
+    def _controller_gone(self) -> bool:
+        """Lockstep: nothing from the controller for lockstep_timeout + controller_grace."""
+        hw = self.emulator.hw
+        return time.perf_counter() - self._last_heard >= hw.lockstep_timeout + hw.controller_grace
+
     def _run_ticks(self, n_ticks: int, packet, fresh: bool, start: float) -> str:
-        """The tick loop; returns how the run ended ("duration" or "fall")."""
+        """The tick loop; returns how the run ended ("duration", "fall" or "controller gone")."""
         em = self.emulator
         period = em.hw.tick_period
         trips = 0
@@ -281,6 +311,16 @@ class EmulatorNode:
                     self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
             if self.lockstep:
                 fresh = self._await_command(packet, fresh)
+                if not fresh and self._controller_gone():
+                    self.recorder.event(em.seq, em.time, f"controller gone: nothing for {em.hw.lockstep_timeout} s "
+                                                         f"+ controller_grace {em.hw.controller_grace} s")
+                    end = "controller gone"
+                    break
+                if not fresh and em.drive_mode == DriveMode.ARMED:  # silent for lockstep_timeout: damp now
+                    em.damp()
+                    trips = em.watchdog_trips
+                    self.recorder.event(em.seq, em.time, f"lockstep: no command within {em.hw.lockstep_timeout} s, "
+                                                         "drives in damping")
                 packet = em.tick()
                 self._publish_packet(packet)
             else:
@@ -298,7 +338,7 @@ class EmulatorNode:
                 arrivals, answered = self._arrivals(), self._published_seq  # the deadline of packet n
                 self._publish_packet(packet)
                 fresh = self._receive(self._handle(arrivals), answered) or fresh
-            if not fresh and em.drive_mode == DriveMode.ARMED:
+            if not fresh and em.drive_mode != DriveMode.DISARMED:
                 with self.counters.lock:
                     self.counters.deadline_misses += 1
             fresh = False
@@ -317,7 +357,8 @@ class EmulatorNode:
         outcome = {"end": end, "ticks": em.seq, "time": em.time, "fallen": em.fallen,
                    "fall_time": em.fall.time if em.fall else None, "fall_reason": em.fall.reason if em.fall else None,
                    "watchdog_trips": em.watchdog_trips, "deadline_misses": self.counters.deadline_misses,
-                   "rejected_messages": self.counters.rejected + em.rejected_commands}
+                   "rejected_messages": self.counters.rejected,
+                   "refusals": dict(sorted(collections.Counter(f[1] for f in self.recorder.faults).items()))}
         if not self.lockstep:
             outcome["overruns"] = self.counters.overruns
         self.recorder.event(em.seq, em.time, f"end: {end}")

@@ -98,6 +98,8 @@ class HardwareConfig:
     watchdog_timeout: float = field(metadata=check(gt=0.0, unit="s"))
     damping_gain: float = field(metadata=check(ge=0.0, unit="N m s/rad", doc="kd of the drivers' damping mode"))
     lockstep_timeout: float = field(metadata=check(gt=0.0, unit="s", doc="lockstep: wait this long for a command"))
+    controller_grace: float = field(metadata=check(
+        ge=0.0, le=600.0, unit="s", doc="lockstep: a silent controller's drives damped, end the run after this long"))
     rotor_inertia: Literal["none", "foot_link", "all_links"] = field(
         metadata=check(doc="how the reflected rotor inertia enters PyBullet (see sim/rotor.py)"))
     encoder: EncoderNoise

@@ -62,6 +62,8 @@ REFUSALS = [
                  "must divide tick_rate", id="hardware-telemetry-rate-not-a-divisor"),
     pytest.param("hardware.toml", {"tick_rate": 50.0}, "tick_rate", ">= 100.0", id="hardware-tick-rate-too-low"),
     pytest.param("hardware.toml", {"latency_ticks": -1}, "latency_ticks", ">= 0", id="hardware-negative-latency"),
+    pytest.param("hardware.toml", {"controller_grace": -1.0}, "controller_grace", ">= 0.0",
+                 id="hardware-negative-controller-grace"),
     pytest.param("hardware.toml", {"latency_ticks": 1.5}, "latency_ticks", "must be an integer",
                  id="hardware-fractional-latency"),
     pytest.param("hardware.toml", {"watchdog_timeout": 0.003}, "watchdog_timeout", "at least two ticks",

@@ -1,10 +1,10 @@
-"""README's wire format is the code's: the header's layout, and for every message kind its
-number, its size on the wire and each payload field's offset and type."""
+"""README's wire format is the code's: the header's and the checksum trailer's layout, and for
+every message kind its number, its size on the wire and each payload field's offset and type."""
 
 import re
 
 from stepmpc.config import REPO_ROOT
-from stepmpc.messages import _DTYPES, HEADER, KINDS, MAGIC, SCHEMA_VERSION, wire_size
+from stepmpc.messages import _DTYPES, CHECKSUM, HEADER, KINDS, MAGIC, SCHEMA_VERSION, wire_size
 
 TYPES = {"<i8": "int64", "<f8": "float64", "|u1": "uint8"}
 
@@ -23,6 +23,9 @@ def documented_kinds() -> dict[str, tuple[int, int, str]]:
 def test_header_is_as_documented():
     assert HEADER.size == 32 and MAGIC == b"SMPC" and HEADER.format == "<4sHHHHIqd"
     assert f"schema version, uint16: {SCHEMA_VERSION}" in readme_section()
+    assert CHECKSUM.format == "<I"
+    assert "| 32 + payload size | 4 | CRC-32, uint32 (IEEE 802.3, as zlib's `crc32`) of every byte before it" \
+        in readme_section()
 
 
 def test_every_kind_is_documented_with_its_fields_offsets_and_types():

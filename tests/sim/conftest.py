@@ -30,14 +30,15 @@ def stand_command(config, packet) -> JointCommand:
 class SimProcess:
     """`stepmpc sim` in a subprocess and a HardwareClient connected to it (or to `via`, a router)."""
 
-    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None):
+    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None,
+                 **popen_options):
         self.endpoint = free_tcp_endpoint()
         self.config = load_config(config_dir)
         cmd = [sys.executable, "-m", "stepmpc.app.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
                "--listen", self.endpoint, *args]
         # cwd: a default session log lands in the test's directory, not the repository.
         self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                        cwd=config_dir.parent)
+                                        cwd=config_dir.parent, **popen_options)
         self.client = HardwareClient(self.config.hardware.link, connect=[via or self.endpoint], tools=tools)
 
     def stand_until(self, packet, seq: int):
@@ -48,10 +49,11 @@ class SimProcess:
             packet = self.client.next_packet()
         return packet
 
-    def finish(self, timeout: float = 60.0) -> dict:
-        """Wait for the emulator to end; its outcome (the last stdout line, JSON)."""
+    def finish(self, timeout: float = 60.0, returncode: int = 0) -> dict:
+        """Wait for the emulator to end (with exit code `returncode`); its outcome (the last
+        stdout line, JSON)."""
         out, err = self.process.communicate(timeout=timeout)
-        assert self.process.returncode == 0, err
+        assert self.process.returncode == returncode, err
         return json.loads(out.strip().splitlines()[-1])
 
     def close(self) -> None:

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from stepmpc.messages import (HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket, decode,
-                              encode, wire_size)
+from stepmpc.messages import (CHECKSUM, HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket,
+                              decode, encode, seal, wire_size)
 
 
 def test_every_message_round_trips():
@@ -29,16 +29,31 @@ def _reason(kind, data, robot_id=None):
     return err.value.reason
 
 
+def _resealed(frame: bytes) -> bytes:
+    """`frame` with its checksum recomputed after an edit (a forged frame, not a corrupted one)."""
+    return seal(frame[:-CHECKSUM.size])
+
+
 def test_malformed_packets_are_refused_with_their_reason():
     good = encode(JointCommand(seq=3), robot_id=1)
     wrong_version = good[:4] + (SCHEMA_VERSION + 1).to_bytes(2, "little") + good[6:]
     nan = bytearray(good)
     nan[HEADER.size:HEADER.size + 8] = np.float64(np.nan).tobytes()  # tau_ff[0]
     assert _reason(JointCommand, wrong_version) == "version"
-    assert _reason(JointCommand, good[:-8]) == "size"
+    assert _reason(JointCommand, _resealed(good[:-8])) == "size"
     assert _reason(JointCommand, good[:10]) == "size"
-    assert _reason(JointCommand, bytes(nan)) == "non_finite"
+    assert _reason(JointCommand, bytes(nan)) == "checksum"
+    assert _reason(JointCommand, _resealed(bytes(nan))) == "non_finite"
     assert _reason(JointCommand, b"XXXX" + good[4:]) == "magic"
     assert _reason(JointCommand, good, robot_id=2) == "robot_id"
     assert _reason(SensorPacket, good) == "kind"
     assert issubclass(MessageError, ValueError)
+
+
+def test_every_single_bit_flip_is_caught_by_the_checksum():
+    # The defect: a payload bit flip went through (a seq's high bit locked the controller out).
+    good = encode(JointCommand(seq=3), robot_id=1)
+    for bit in range(8 * len(good)):
+        flipped = bytearray(good)
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        assert _reason(JointCommand, bytes(flipped), robot_id=1) in ("magic", "version", "checksum")

@@ -146,12 +146,38 @@ def test_commands_the_drivers_cannot_take_are_refused(config):
     with Emulator(config, "stand", seed=0) as em:
         em.reset()
         em.arm()
-        bad_gain = JointCommand(seq=1, kp=np.full(18, -1.0))
-        nan = JointCommand(seq=2)
+        bad_gain = JointCommand(seq=0, kp=np.full(18, -1.0))
+        nan = JointCommand(seq=0)
         nan.tau_ff[3] = np.nan
-        short = JointCommand(seq=3, q_des=np.zeros(17))
-        assert not any(em.receive(c) for c in (bad_gain, nan, short))
-        assert em.rejected_commands == 3
-        assert em.receive(JointCommand(seq=4)) and not em.receive(JointCommand(seq=4))  # stale
+        short = JointCommand(seq=0, q_des=np.zeros(17))
+        assert [em.receive(c) for c in (bad_gain, nan, short)] == ["invalid"] * 3
+        assert em.receive(JointCommand(seq=0)) is None and em.receive(JointCommand(seq=0)) == "repeated"
+        assert em.refusals == {"invalid": 3, "repeated": 1}
         em.tick()
         assert np.isfinite(em.ground_truth().base_position).all()
+
+
+def test_a_command_is_taken_only_as_the_answer_to_a_recent_packet(config):
+    # The defect: one well-formed command with a far-future seq made every later one stale (the
+    # controller locked out, re-arming forever until the robot fell).
+    with Emulator(config, "stand", seed=0) as em:
+        packet = em.reset()
+        em.arm()
+        for _ in range(20):
+            packet = em.tick(stand_command(config, packet))
+        window = em.acceptance_window
+        assert window == round(config.hardware.watchdog_timeout * config.hardware.tick_rate)
+        assert em.receive(JointCommand(seq=packet.seq + 10**9)) == "future"
+        assert em.receive(JointCommand(seq=packet.seq + 1)) == "future"
+        assert em.receive(JointCommand(seq=packet.seq - window - 1)) == "stale"
+        assert em.receive(stand_command(config, packet)) is None  # the far-future one changed nothing
+        assert em.receive(JointCommand(seq=packet.seq - 1)) == "repeated"  # backward
+        packet = em.tick()
+        assert em.receive(JointCommand(seq=packet.seq - window)) == "repeated"
+        em.arm()  # arming forgets the last command taken
+        assert em.receive(JointCommand(seq=packet.seq - window)) is None  # the oldest packet still answerable
+        assert em.receive(JointCommand(seq=packet.seq - window - 1)) == "stale"
+        assert em.refusals == {"future": 2, "stale": 2, "repeated": 2}
+        for _ in range(50):
+            packet = em.tick(stand_command(config, packet))
+        assert em.drive_mode == DriveMode.ARMED and em.watchdog_trips == 0 and packet.last_command_seq == packet.seq - 2

@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from stepmpc.link import subscribe
-from stepmpc.messages import HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode
+from stepmpc.messages import CHECKSUM, HEADER, SCHEMA_VERSION, DriveMode, JointCommand, encode, seal
 from stepmpc.session_log import read_log
 
 from .conftest import stand_command
@@ -87,8 +87,8 @@ def test_command_takes_effect_latency_ticks_later(config_copy, sim_process):
     assert all(last == seq - latency - 1 for seq, (last, _) in seen.items() if seq > latency + 1)
 
 
-def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_process):
-    config_dir = config_copy({"hardware.toml": {"watchdog_timeout": 0.02, "lockstep_timeout": 0.03}}).directory
+def test_silence_damps_at_once_and_reports_until_rearmed(tmp_path, config_copy, sim_process):
+    config_dir = config_copy({"hardware.toml": {"lockstep_timeout": 0.03}}).directory
     sim = sim_process(config_dir, "stand", "--duration", "1", "--log", str(tmp_path / "w.npz"))
     hw = sim.config.hardware
     packet = _arm_and_first_packet(sim)
@@ -96,9 +96,10 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_pro
     last_sent = packet.seq - 1
     while packet.drive_mode == DriveMode.ARMED:  # silence: the emulator ticks on lockstep timeouts
         packet = sim.client.next_packet()
-    timeout_ticks = round(hw.watchdog_timeout * hw.tick_rate)
+    # In lockstep the first tick without an answer (one lockstep timeout) runs in damping, not the
+    # watchdog timeout's ticks later (one lockstep timeout each: a long wait with a dead controller).
     assert packet.drive_mode == DriveMode.DAMPING
-    assert last_sent + timeout_ticks < packet.seq <= last_sent + timeout_ticks + 2
+    assert packet.seq == last_sent + 2
     packet = sim.client.next_packet()
     while packet.seq % hw.ticks_per_telemetry:  # the ground truth goes out with the telemetry
         packet = sim.client.next_packet()
@@ -118,7 +119,7 @@ def test_watchdog_damps_and_reports_until_rearmed(tmp_path, config_copy, sim_pro
     packet = sim.stand_until(packet, 500)  # to the end of the run (1 s)
     outcome = sim.finish()
     assert outcome["watchdog_trips"] == 1
-    assert any("watchdog" in text for text in read_log(tmp_path / "w.npz")["event"]["text"])
+    assert any("drives in damping" in text for text in read_log(tmp_path / "w.npz")["event"]["text"])
 
 
 def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, config_copy, sim_process):
@@ -129,7 +130,7 @@ def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, config_co
     nan = bytearray(good)
     nan[HEADER.size:HEADER.size + 8] = np.float64(np.nan).tobytes()
     bad = [good[:4] + (SCHEMA_VERSION + 1).to_bytes(2, "little") + good[6:], good[:17], bytes(nan),
-           encode(JointCommand(seq=0), robot_id + 1), b""]
+           seal(bytes(nan)[:-CHECKSUM.size]), encode(JointCommand(seq=0), robot_id + 1), b""]
     while packet.seq < 100:
         if packet.seq == 20:
             for data in bad:
@@ -139,7 +140,7 @@ def test_malformed_packets_are_rejected_counted_and_survived(tmp_path, config_co
     outcome = sim.finish()
     assert outcome["rejected_messages"] == len(bad) and outcome["ticks"] == 100
     faults = read_log(tmp_path / "m.npz")["fault"]
-    assert sorted(faults["reason"]) == sorted(["version", "size", "non_finite", "robot_id", "size"])
+    assert sorted(faults["reason"]) == sorted(["version", "size", "checksum", "non_finite", "robot_id", "size"])
 
 
 def test_realtime_misses_are_the_packets_not_answered_before_the_next(tmp_path, config_copy, sim_process):
