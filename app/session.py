@@ -9,9 +9,17 @@ CPU of their own (`--cpu`); with `--realtime` both also run as realtime processe
 
     emulator.npz   the emulator's session log (stepmpc.session_log)
     runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
-    summary.json   the figures of stepmpc.app.summary
+    summary.json   the figures of stepmpc.app.summary, and how each process ended (`processes`)
     *.png          plots (stepmpc.app.plots)
-    sim.out, runtime.out   each process's own output
+    sim.out, runtime.out   each process's standard output; sim.err, runtime.err its standard error
+
+`summary.json` is written whatever happened, with what there is: without the emulator's log
+only the processes' endings (`run_session` then raises SessionError, the command says so on one
+line). `processes` names each process's `exit_code`, the `signal` that ended it (or null),
+whether the session stopped it (`stopped_by_session`: "SIGINT", "SIGKILL" after STOP_GRACE_S, or
+null), and its `last_words` (the last line of its standard error); `first_to_end` which one
+ended first. The command exits non-zero when the robot did not survive or a process failed
+(`process_failed`: a non-zero exit code, or a signal the session did not send).
 """
 
 from __future__ import annotations
@@ -27,7 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
+from stepmpc.commandline import check_seed
+from stepmpc.config import ConfigError
+
 STOP_GRACE_S = 10.0  # s a process gets to exit after SIGINT before it is killed
+
+
+class SessionError(RuntimeError):
+    """The session could not produce its figures (the emulator left no log); summary.json says
+    how the processes ended."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,14 +108,34 @@ class _Progress:
             print(file=self.stream)
 
 
-def _stop(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(STOP_GRACE_S)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+def _stop(process: subprocess.Popen) -> str | None:
+    """SIGINT, then SIGKILL after STOP_GRACE_S; which signal ended it (None: it had ended)."""
+    if process.poll() is not None:
+        return None
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(STOP_GRACE_S)
+        return "SIGINT"
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        return "SIGKILL"
+
+
+def _ending(process: subprocess.Popen, stopped_by_session: str | None, stderr: Path) -> dict:
+    """How a process ended (module docstring, `processes`)."""
+    code = process.returncode
+    lines = [line.strip() for line in stderr.read_text(errors="replace").splitlines() if line.strip()]
+    return {"exit_code": code, "signal": signal.Signals(-code).name if code is not None and code < 0 else None,
+            "stopped_by_session": stopped_by_session, "last_words": lines[-1] if lines else None}
+
+
+def _failed(ending: dict) -> bool:
+    """A non-zero exit code, or a signal the session did not send (the runtime exits 1 when it
+    disarmed itself as unhealthy: that is the robot's outcome, not a failed process)."""
+    if ending["signal"] is not None:
+        return ending["signal"] != ending["stopped_by_session"]
+    return ending["exit_code"] != 0
 
 
 def _sim_outcome(sim_output: Path) -> dict:
@@ -127,11 +163,12 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
 
     config = load_config(config_dir)
     loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
+    check_seed(seed)
     if duration is not None and not duration > 0:
-        raise ValueError(f"--duration must be > 0 s (got {duration})")
+        raise ConfigError("command line", "--duration", f"must be > 0 s (got {duration})")
     out = Path(out_dir or Path("sessions") / f"{loaded.name}-{controller}-s{seed}")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("emulator.npz", "runtime.npz", "summary.json"):
+    for stale in ("emulator.npz", "runtime.npz", "summary.json", "sim.err", "runtime.err"):
         (out / stale).unlink(missing_ok=True)
     endpoint = free_tcp_endpoint()
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
@@ -155,33 +192,47 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         sim_args += ["--cpu", str(cpus[0])]
         runtime_args += ["--cpu", str(cpus[1])]
     start = time.perf_counter()
-    with open(out / "sim.out", "w") as sim_out, open(out / "runtime.out", "w") as runtime_out:
-        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT)
-        runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out,
-                                   stderr=subprocess.STDOUT)
+    stopped: dict[str, str | None] = {"sim": None, "runtime": None}
+    first_to_end = None
+    interrupted = False
+    with (open(out / "sim.out", "w") as sim_out, open(out / "sim.err", "w") as sim_err,
+          open(out / "runtime.out", "w") as runtime_out, open(out / "runtime.err", "w") as runtime_err):
+        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=sim_err)
+        runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out, stderr=runtime_err)
         watcher = None
         try:
             watcher = _Progress(config.hardware.link, endpoint, duration or loaded.duration, progress)
             while sim.poll() is None and runtime.poll() is None:
                 watcher.show()
                 time.sleep(0.25)
-            # The runtime ends by itself once the emulator goes quiet; a runtime that ended first
-            # (crashed, or disarmed as unhealthy) leaves the emulator to its watchdog: stop it.
+            first_to_end = "sim" if sim.poll() is not None else "runtime"
+            # The runtime is stopped once the emulator has ended; a runtime that ended first
+            # (crashed, or disarmed as unhealthy) leaves the emulator damping its drives: stop it.
             if sim.poll() is None:
                 time.sleep(0.5)
-                _stop(sim)
+                stopped["sim"] = _stop(sim)
         except KeyboardInterrupt:
-            _stop(sim)
-            _stop(runtime)
-            raise
+            interrupted = True
         finally:
-            _stop(runtime)
-            _stop(sim)
+            for name, process in (("runtime", runtime), ("sim", sim)):
+                stopped[name] = _stop(process) or stopped[name]
             if watcher is not None:
                 watcher.close()
     wall = time.perf_counter() - start
+    processes = {"sim": _ending(sim, stopped["sim"], out / "sim.err"),
+                 "runtime": _ending(runtime, stopped["runtime"], out / "runtime.err")}
+    ended = {"processes": processes, "first_to_end": first_to_end,
+             "process_failed": any(_failed(e) for e in processes.values()),
+             "exit_codes": {"sim": sim.returncode, "runtime": runtime.returncode}}
     if not (out / "emulator.npz").exists():
-        raise RuntimeError(f"the emulator left no log (exit code {sim.returncode}); see {out / 'sim.out'}")
+        write_summary({"scenario": loaded.name, "controller": controller, "seed": seed, "survived": None,
+                       "end": "the emulator left no log", **ended}, out / "summary.json")
+        if interrupted:
+            raise KeyboardInterrupt
+        sim_end = processes["sim"]
+        how = f"signal {sim_end['signal']}" if sim_end["signal"] else f"exit code {sim_end['exit_code']}"
+        raise SessionError(f"the emulator left no log ({how}; its last words: {sim_end['last_words']}); see "
+                           f"{out / 'sim.err'} and {out / 'summary.json'}")
     emulator_log = read_log(out / "emulator.npz")
     runtime_log = None
     if (out / "runtime.npz").exists():
@@ -189,11 +240,13 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
             runtime_log = {name: data[name] for name in data.files}
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
-    summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
+    summary.update(ended)
     if realtime:  # what each process got of [hardware.realtime] (a refused priority runs unprivileged)
         runtime_meta = json.loads(str(runtime_log["meta"])) if runtime_log is not None else {}
         summary["scheduling"] = {"emulator": sim_outcome.get("scheduling"), "runtime": runtime_meta.get("scheduling")}
     write_summary(summary, out / "summary.json")
+    if interrupted:
+        raise KeyboardInterrupt
     if plots:
         from .plots import session_plots
 
@@ -202,8 +255,17 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
 
 
 def run_session_command(args) -> int:
-    summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
-                          args.duration, args.oracle, args.config, plots=not args.no_plots,
-                          progress=None if args.quiet else sys.stderr)
+    try:
+        summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
+                              args.duration, args.oracle, args.config, plots=not args.no_plots,
+                              progress=None if args.quiet else sys.stderr)
+    except SessionError as err:
+        print(f"stepmpc session: {err}", file=sys.stderr)
+        return 1
     print(json.dumps(summary, indent=2))
-    return 0 if summary["survived"] else 1
+    for name, ending in summary["processes"].items():
+        if _failed(ending):
+            how = f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
+            print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed ({how}; its last "
+                  f"words: {ending['last_words']})", file=sys.stderr)
+    return 0 if summary["survived"] and not summary["process_failed"] else 1

@@ -8,6 +8,8 @@ import json
 import sys
 from pathlib import Path
 
+from stepmpc.commandline import check_seed
+
 
 def _positive_float(text: str) -> float:
     try:
@@ -154,6 +156,7 @@ def run_comparison_command(args) -> int:
     from .push_comparison import run_push_comparison
 
     _check_processes(args)
+    check_seed(args.seed)
     figures = run_push_comparison(args.out, args.controllers, args.agf, args.seed, args.base, args.sim_duration,
                                   escalate=not args.no_escalation, clips=not args.no_clips,
                                   processes=args.processes, config_dir=args.config,
@@ -184,6 +187,7 @@ def run_wavefield_command(args) -> int:
     from .wavefield import run_wavefield
 
     _check_processes(args)
+    check_seed(args.seed)
     figures = run_wavefield(args.out, args.controllers, args.agf, args.seed, args.scenario, args.sim_duration,
                             clips=not args.no_clips, processes=args.processes, config_dir=args.config,
                             progress=None if args.quiet else sys.stderr)

@@ -77,5 +77,6 @@ def run_runtime(args) -> int:
     stats = serve(config, args.controller, args.connect, velocity, args.log, args.lmpc_thread, args.lmpc_library,
                   args.tsc_library, args.realtime)
     print(json.dumps({"answered": stats.answered, "rejected_packets": stats.rejected_packets,
-                      "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy}), flush=True)
-    return 1 if stats.disarmed_unhealthy else 0
+                      "rearms": stats.rearms, "disarmed_unhealthy": stats.disarmed_unhealthy,
+                      "unapplied_commands": stats.unapplied_commands, "end": stats.end}), flush=True)
+    return 0 if stats.end == "stopped" else 1

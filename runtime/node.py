@@ -14,8 +14,18 @@ watchdog then puts the joints in damping. The log's meta says why (`disarm_reaso
 (`disarm_time`, the hardware time of the packet that was not answered). If the watchdog trips while the controller is healthy
 (a stall of this process, say), the node re-arms and counts it.
 
-The node ends when no sensor packet has come for `idle_timeout` s (the hardware stopped), or on
-SIGINT/SIGTERM, and writes its log: per answered packet, the estimate and the compute times.
+Refused commands. Each packet reports the last command the drives applied (`last_command_seq`):
+the command answering packet s is applied by packet s + latency_ticks + 1, and the node allows
+APPLY_SLACK_TICKS more (in realtime one arrives a tick late). A command the drives did not apply
+by then (while armed) is counted in `unapplied_commands`, and the node says so on one line when
+that starts and when it ends: the hardware is refusing its commands (README, "Faults").
+
+The node ends (`RuntimeStats.end`) on SIGINT/SIGTERM ("stopped"), when no sensor packet has
+come for `idle_timeout` s ("silent": the hardware stopped or went away) or none at all for
+`first_packet_timeout` s ("unreachable"), when the drives report disarmed after being armed
+without this node asking ("disarmed by the hardware": an operator, or anyone on the link), or
+when it disarms as unhealthy ("unhealthy"); and writes its log: per answered packet, the
+estimate and the compute times.
 
 Realtime (`serve(realtime=True)`, `stepmpc runtime --realtime`): the process runs as
 `stepmpc.realtime` describes with `[hardware.realtime]`: the tick on SCHED_FIFO, Zenoh's threads
@@ -25,8 +35,10 @@ one above, the controller's worker threads one below, the garbage collector betw
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import signal
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -40,6 +52,7 @@ from stepmpc.realtime import RealtimeProcess
 
 from .controller import Controller
 
+APPLY_SLACK_TICKS = 2  # ticks beyond the latency a sent command may take to show as applied
 
 @dataclass
 class RuntimeStats:
@@ -52,6 +65,8 @@ class RuntimeStats:
     disarmed_unhealthy: bool = False
     disarm_reason: str | None = None  # why the node disarmed: "N TSC failures in a row", "non-finite command"
     disarm_time: float | None = None  # hw_time of the packet it disarmed at, s
+    unapplied_commands: int = 0  # commands the armed drives did not apply (see the module text)
+    end: str | None = None  # how the run ended: stopped, silent, unreachable, disarmed by the hardware, unhealthy
     tick_us: list[float] = field(default_factory=list)  # whole controller step
 
 
@@ -59,12 +74,15 @@ class RuntimeNode:
     """The controller behind a `Hardware`. `velocity(hw_time)` gives the walking command at each
     packet's hardware time, s (None: the hardware's, bound to each packet; see
     `stepmpc.hardware`); `lmpc_thread`, `lmpc_library`, `tsc_library` as `Controller`'s;
-    `realtime`: the process's realtime settings, already started (None: none; see `serve`)."""
+    `realtime`: the process's realtime settings, already started (None: none; see `serve`);
+    `idle_timeout`, `first_packet_timeout` (s): the silences that end it (module text); `say(line)`
+    tells the operator what the node noticed (default: on stderr)."""
 
     def __init__(self, config, strategy: str, hardware: Hardware,
                  velocity: Callable[[float], VelocityCommand] | None = None,
                  idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
-                 lmpc_library=None, tsc_library=None, realtime: RealtimeProcess | None = None):
+                 lmpc_library=None, tsc_library=None, realtime: RealtimeProcess | None = None,
+                 first_packet_timeout: float = 30.0, say: Callable[[str], None] | None = None):
         self.config = config
         self.realtime = realtime
         with realtime.worker_threads() if realtime is not None else contextlib.nullcontext():
@@ -72,6 +90,11 @@ class RuntimeNode:
         self.hardware = hardware
         self.velocity_schedule = velocity
         self.idle_timeout = idle_timeout
+        self.first_packet_timeout = first_packet_timeout
+        self.say = say or (lambda line: print(f"stepmpc runtime: {line}", file=sys.stderr, flush=True))
+        self._apply_horizon = config.hardware.latency_ticks + 1 + APPLY_SLACK_TICKS
+        self._unapplied_since: int | None = None  # seq of the first command of a run not applied
+        self._sent: collections.deque[int] = collections.deque()  # commands sent while armed, not yet checked
         self.max_consecutive_failures = max_consecutive_failures
         self.stats = RuntimeStats()
         self.rows: dict[str, list[np.ndarray]] = {}
@@ -106,19 +129,31 @@ class RuntimeNode:
 
     def _serve_packets(self, between_ticks: Callable[[], None]) -> None:
         """The loop of `run`; `between_ticks()` once the answer to a packet is out."""
-        armed_once = False
+        armed_once = seen_armed = received = False
         while not self._stop:
             try:
-                packet = self.hardware.next_packet(timeout=self.idle_timeout)
-            except TimeoutError:
-                break
+                packet = self.hardware.next_packet(timeout=self.idle_timeout if received else self.first_packet_timeout)
+            except TimeoutError as err:
+                if self._stop:  # asked to stop while waiting: the silence is the hardware stopping too
+                    break
+                self.stats.end = "silent" if received else "unreachable"
+                self.say(f"{err}: the hardware went silent" if received else f"{err}: the hardware cannot be reached")
+                return
             except MessageError:
                 self.stats.rejected_packets += 1
                 continue
+            received = True
+            if packet.drive_mode == DriveMode.DISARMED and seen_armed:
+                self.stats.end = "disarmed by the hardware"
+                self.say(f"the drives report disarmed at packet {packet.seq} (hw_time {packet.hw_time:.3f} s), "
+                         "not asked by this runtime: stopping")
+                return
+            seen_armed = seen_armed or packet.drive_mode == DriveMode.ARMED
             if not armed_once or (packet.drive_mode == DriveMode.DAMPING and not self.stats.disarmed_unhealthy):
                 self.hardware.arm(ArmAction.ARM)
                 self.stats.rearms += int(armed_once)
                 armed_once = True
+            self._check_applied(packet)
             failures_before = self.controller.counters.qp_failures
             start = time.perf_counter_ns()
             command = self.controller.step(packet, self._velocity(packet))
@@ -129,11 +164,34 @@ class RuntimeNode:
                 self.hardware.arm(ArmAction.DISARM)
                 self.stats.disarmed_unhealthy = True
                 self.stats.disarm_reason, self.stats.disarm_time = reason, float(packet.hw_time)
-                break
+                self.stats.end = "unhealthy"
+                return
             self.hardware.send(command)
+            if packet.drive_mode == DriveMode.ARMED:
+                self._sent.append(command.seq)
             self.stats.answered += 1
             self._record(packet, tsc_failed)
             between_ticks()
+        self.stats.end = "stopped"
+
+    def _check_applied(self, packet) -> None:
+        """Count, and report, the commands sent while armed that `packet` shows were not applied
+        in time (module text, "Refused commands")."""
+        if packet.drive_mode != DriveMode.ARMED:  # damping or disarmed: nothing is applied, none expected
+            self._sent.clear()
+            return
+        while self._sent and self._sent[0] <= packet.seq - self._apply_horizon:
+            seq = self._sent.popleft()
+            if packet.last_command_seq < seq:
+                self.stats.unapplied_commands += 1
+                if self._unapplied_since is None:
+                    self._unapplied_since = seq
+                    self.say(f"the hardware did not apply command {seq} (packet {packet.seq} reports command "
+                             f"{packet.last_command_seq} as the last applied): it is refusing this runtime's commands")
+            elif self._unapplied_since is not None:
+                self.say(f"the hardware applies this runtime's commands again from command {seq} (the first "
+                         f"not applied: {self._unapplied_since})")
+                self._unapplied_since = None
 
     def _record(self, packet, tsc_failed: bool) -> None:
         controller = self.controller
@@ -188,7 +246,8 @@ class RuntimeNode:
                 "rejected_packets": self.stats.rejected_packets, "rearms": self.stats.rearms,
                 "skipped_packets": self.stats.skipped_packets,
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "disarm_reason": self.stats.disarm_reason,
-                "disarm_time": self.stats.disarm_time, "qp_failures": counters.qp_failures,
+                "disarm_time": self.stats.disarm_time, "unapplied_commands": self.stats.unapplied_commands,
+                "end": self.stats.end, "qp_failures": counters.qp_failures,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
                 "tsc_solver": self.controller.tsc.last_status.backend,
                 "tsc_implementation": self.config.tsc.implementation,

@@ -1,6 +1,7 @@
 """The runtime node's own duties, on the in-process emulator: it arms on its first packet,
 re-arms after a watchdog trip while healthy, and disarms (and stops answering) when its
-controller is unhealthy: a run of TSC failures or a non-finite command."""
+controller is unhealthy: a run of TSC failures or a non-finite command; it notices its commands
+being refused, and says how it ended (silence, an unreachable or disarming hardware)."""
 
 import dataclasses
 
@@ -39,9 +40,11 @@ def run_to_end(node: RuntimeNode):
 
 def test_arms_on_its_first_packet_and_answers_every_packet(config):
     hardware = InProcessHardware(Emulator(config, "stand"), 0.5)
-    stats = run_to_end(node_on(config, hardware))
+    said = []
+    stats = run_to_end(node_on(config, hardware, say=said.append))
     assert hardware.arm_requests == [(0, ArmAction.ARM)]
     assert stats.answered == 250 and stats.rearms == 0 and not stats.disarmed_unhealthy
+    assert stats.unapplied_commands == 0 and stats.end == "silent" and "went silent" in said[-1]
     assert hardware.emulator.drive_mode == DriveMode.ARMED and hardware.emulator.watchdog_trips == 0
 
 
@@ -105,3 +108,43 @@ def test_a_refused_packet_is_counted_and_the_previous_command_held(config):
     stats = run_to_end(node_on(config, hardware))
     assert stats.rejected_packets == 1 and not stats.disarmed_unhealthy
     assert hardware.emulator.fall is None
+
+
+def test_notices_its_commands_being_refused_and_says_so(config):
+    class ShiftedHardware(InProcessHardware):
+        """Sends the answers to packets 100 to 129 naming a far-future packet (refused)."""
+
+        def send(self, command) -> None:
+            if 100 <= command.seq < 130:
+                command = dataclasses.replace(command, seq=command.seq + 10**6)
+            super().send(command)
+
+    hardware = ShiftedHardware(Emulator(config, "stand"), 0.6)
+    said = []
+    stats = run_to_end(node_on(config, hardware, say=said.append))
+    assert hardware.emulator.refusals == {"future": 30} and hardware.emulator.fall is None
+    assert said[0].startswith("the hardware did not apply command 100 ")
+    assert any(line.startswith("the hardware applies this runtime's commands again") for line in said)
+    assert 0 < stats.unapplied_commands <= 30 and stats.rearms >= 1
+    assert hardware.emulator.drive_mode == DriveMode.ARMED
+
+
+def test_stops_when_the_drives_are_disarmed_from_elsewhere(config):
+    hardware = InProcessHardware(Emulator(config, "stand"), 1.0,
+                                 on_tick=lambda em: em.disarm() if em.seq == 100 else None)
+    said = []
+    stats = run_to_end(node_on(config, hardware, say=said.append))
+    assert stats.end == "disarmed by the hardware" and stats.answered == 101  # packet 100 came before the disarm
+    assert "not asked by this runtime" in said[-1]
+
+
+def test_says_when_the_hardware_cannot_be_reached(config):
+    class SilentHardware(InProcessHardware):
+        def next_packet(self, timeout: float = 0.0):
+            raise TimeoutError(f"no sensor packet within {timeout} s")
+
+    said = []
+    stats = run_to_end(node_on(config, SilentHardware(Emulator(config, "stand")), first_packet_timeout=0.5,
+                               say=said.append))
+    assert stats.end == "unreachable" and stats.answered == 0
+    assert said == ["no sensor packet within 0.5 s: the hardware cannot be reached"]

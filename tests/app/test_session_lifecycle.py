@@ -1,0 +1,80 @@
+"""`stepmpc session` when one of its processes dies: summary.json is written with what there is
+and names which process ended and how; the emulator's log survives the runtime's death."""
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from stepmpc.app.session import SessionError, run_session
+from stepmpc.session_log import read_log
+
+
+def _child(command_word: str, timeout: float = 120.0) -> int:
+    """The pid of this process's child running `stepmpc COMMAND_WORD`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for task in Path("/proc/self/task").iterdir():
+            for pid in (task / "children").read_text().split():
+                try:
+                    argv = (Path("/proc") / pid / "cmdline").read_bytes().split(b"\0")
+                except FileNotFoundError:
+                    continue
+                if b"stepmpc.app.cli" in argv and command_word.encode() in argv:
+                    return int(pid)
+        time.sleep(0.1)
+    raise TimeoutError(f"no child running stepmpc {command_word}")
+
+
+def _session_killing(tmp_path, victim: str, after_line: str):
+    """Run a stand session in a thread and SIGKILL its `victim` process ("sim" or "runtime") 2 s
+    after its standard output has `after_line`; the session's result (summary or exception)."""
+    result = {}
+
+    def run():
+        try:
+            result["summary"] = run_session("stand", "cp-bounded", out_dir=tmp_path, duration=30.0, plots=False,
+                                            progress=None)
+        except Exception as err:  # handed to the test
+            result["error"] = err
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    pid = _child(victim)
+    output = tmp_path / f"{victim}.out"
+    deadline = time.monotonic() + 120.0
+    while after_line not in (output.read_text() if output.exists() else "") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)
+    os.kill(pid, signal.SIGKILL)
+    thread.join(120.0)
+    assert not thread.is_alive()
+    return result
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the session's processes in /proc")
+def test_a_killed_runtime_is_named_and_the_emulators_log_kept(tmp_path):
+    result = _session_killing(tmp_path, "runtime", "velocity from")
+    summary = result["summary"]
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    runtime, sim = summary["processes"]["runtime"], summary["processes"]["sim"]
+    assert summary["first_to_end"] == "runtime" and summary["process_failed"]
+    assert runtime["signal"] == "SIGKILL" and runtime["stopped_by_session"] is None
+    assert sim["exit_code"] == 0 and sim["stopped_by_session"] == "SIGINT"
+    assert read_log(tmp_path / "emulator.npz").meta["outcome"]["end"] == "interrupted"
+    assert summary["end"] == "interrupted"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the session's processes in /proc")
+def test_a_killed_emulator_still_gives_a_summary_and_one_clear_error(tmp_path):
+    result = _session_killing(tmp_path, "sim", "waiting for an arm request")
+    assert isinstance(result["error"], SessionError)
+    assert "the emulator left no log (signal SIGKILL" in str(result["error"])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["survived"] is None and summary["first_to_end"] == "sim" and summary["process_failed"]
+    assert summary["processes"]["sim"]["signal"] == "SIGKILL"
+    assert summary["processes"]["runtime"]["stopped_by_session"] == "SIGINT"
