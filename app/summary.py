@@ -340,6 +340,7 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         "deadline_misses": int(outcome.get("deadline_misses", 0)),
         "watchdog_trips": int(outcome.get("watchdog_trips", 0)),
         "rejected_packets": int(outcome.get("rejected_messages", 0)),
+        "refusals": dict(outcome.get("refusals", {})),  # every frame the emulator refused, by reason
         "qp_failures": 0,
         "lmpc_failures": 0,
         "estimation_error": {"position_m": None, "velocity_mps": None, "tilt_deg": None},
@@ -392,6 +393,7 @@ def _runtime_figures(runtime_log: dict[str, Any], truth: dict[str, np.ndarray], 
     # Position is compared up to the estimator's world origin: its error is what drifts from the start.
     position = position - position[0]
     out["rejected_packets_runtime"] = int(rmeta.get("rejected_packets", 0))
+    out["unapplied_commands"] = int(rmeta.get("unapplied_commands", 0))  # the runtime's, see stepmpc.runtime.node
     out["estimation_error"] = {
         "position_m": float(np.sqrt(np.mean(np.sum(position ** 2, axis=1)))),
         "velocity_mps": float(np.sqrt(np.mean(np.sum(velocity ** 2, axis=1)))),
