@@ -256,7 +256,8 @@ class EmulatorNode:
 
     def run(self, duration: float | None = None) -> dict:
         """Run the scenario (or `duration` s) and return the outcome (also in the log's meta).
-        Ctrl-C (SIGINT) ends the run early with the outcome `interrupted`: the log is kept."""
+        A KeyboardInterrupt (SIGINT; `stepmpc sim` raises it on SIGTERM too) ends the run early,
+        also while waiting for the first arm request, with the outcome `interrupted`: the log is kept."""
         em = self.emulator
         duration = em.scenario.duration if duration is None else duration
         n_ticks = int(round(duration * em.hw.tick_rate))
