@@ -54,6 +54,7 @@ from .controller import Controller
 
 APPLY_SLACK_TICKS = 2  # ticks beyond the latency a sent command may take to show as applied
 
+
 @dataclass
 class RuntimeStats:
     """What the session summary takes from the runtime (times in microseconds)."""

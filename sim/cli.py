@@ -67,8 +67,8 @@ def run_sim(args) -> int:
     pin_to_cpu(args.cpu)
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("command line", "--duration", f"must be > 0 s (got {args.duration})")
-    # SIGTERM ends the run as SIGINT does (the log is written), and both do so even when this
-    # process was started with SIGINT ignored (a shell's background job: the log was lost).
+    # SIGTERM ends the process as SIGINT does, and both do so even when it was started with
+    # SIGINT ignored (a shell's background job: the session's SIGINT went unheard, the log was lost).
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.default_int_handler)
     emulator = Emulator(config, scenario, seed=args.seed, gui=args.gui)
@@ -83,6 +83,8 @@ def run_sim(args) -> int:
     except BaseException:
         emulator.close()
         raise
+    for sig in (signal.SIGINT, signal.SIGTERM):  # from now on: end the run, with its log
+        signal.signal(sig, node.request_stop)
     try:
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "

@@ -84,6 +84,7 @@ class EmulatorNode:
         self.run_wall_time: float | None = None  # s, from arming to the end of the run
         self.counters = Counters()
         self._last_heard = time.perf_counter()  # when a command or an arm request last came
+        self._stop_requested = False  # see request_stop
         self.recorder = SessionRecorder({
             "scenario": emulator.scenario.name, "seed": emulator.seed,
             "terrain": asdict(emulator.scenario.terrain),
@@ -106,6 +107,12 @@ class EmulatorNode:
         else:
             self.subs = [subscribe_queued(self.session, key, INBOUND_CAPACITY) for key, _ in inbound]
             self._queued = [(sub, kind) for sub, (_, kind) in zip(self.subs, inbound)]
+
+    def request_stop(self, *_signal) -> None:
+        """End the run at the next tick boundary (or while waiting for the first arm request)
+        with the outcome "interrupted": a signal handler (`stepmpc sim`: SIGINT, SIGTERM) that,
+        unlike a KeyboardInterrupt, never cuts a tick's log rows short."""
+        self._stop_requested = True
 
     # -------------------------------------------------------------- inbound (Zenoh threads)
     def _on_bytes(self, kind: type, data: bytes) -> None:
@@ -226,7 +233,7 @@ class EmulatorNode:
         deadline = time.perf_counter() + ARM_WAIT
         pending: list[JointCommand] = []
         while self.emulator.drive_mode != DriveMode.ARMED:
-            if time.perf_counter() > deadline:
+            if time.perf_counter() > deadline or self._stop_requested:
                 return False
             self.pub["sensor"].put(packet)
             republish = time.perf_counter() + REPUBLISH_PERIOD
@@ -256,8 +263,8 @@ class EmulatorNode:
 
     def run(self, duration: float | None = None) -> dict:
         """Run the scenario (or `duration` s) and return the outcome (also in the log's meta).
-        A KeyboardInterrupt (SIGINT; `stepmpc sim` raises it on SIGTERM too) ends the run early,
-        also while waiting for the first arm request, with the outcome `interrupted`: the log is kept."""
+        `request_stop` (or a KeyboardInterrupt) ends it early, also while waiting for the first arm
+        request, with the outcome `interrupted`: the log is kept."""
         em = self.emulator
         duration = em.scenario.duration if duration is None else duration
         n_ticks = int(round(duration * em.hw.tick_rate))
@@ -265,7 +272,7 @@ class EmulatorNode:
         self._publish_tick(packet)
         try:
             if not self._wait_for_arm(packet):
-                return self._finish("no arm request")
+                return self._finish("interrupted" if self._stop_requested else "no arm request")
         except KeyboardInterrupt:
             return self._finish("interrupted")
         fresh = self._receive(self._pending)
@@ -287,7 +294,7 @@ class EmulatorNode:
         fresh = self._receive(self._drain()) or fresh
         next_republish = time.perf_counter() + REPUBLISH_PERIOD
         give_up = time.perf_counter() + em.hw.lockstep_timeout
-        while not fresh and time.perf_counter() < give_up:
+        while not fresh and time.perf_counter() < give_up and not self._stop_requested:
             fresh = self._receive(self._drain(block_until=min(next_republish, give_up)))
             if not fresh and time.perf_counter() >= next_republish:
                 self.pub["sensor"].put(packet)
@@ -307,11 +314,17 @@ class EmulatorNode:
         pushes = {p.start: p for p in em.scenario.pushes}
         end = "duration"
         while em.seq < n_ticks:
+            if self._stop_requested:
+                end = "interrupted"
+                break
             for t0, push in pushes.items():
                 if abs(em.time - t0) < 0.5 * period:
                     self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
             if self.lockstep:
                 fresh = self._await_command(packet, fresh)
+                if self._stop_requested:
+                    end = "interrupted"
+                    break
                 if not fresh and self._controller_gone():
                     self.recorder.event(em.seq, em.time, f"controller gone: nothing for {em.hw.lockstep_timeout} s "
                                                          f"+ controller_grace {em.hw.controller_grace} s")

@@ -78,3 +78,25 @@ def test_a_killed_emulator_still_gives_a_summary_and_one_clear_error(tmp_path):
     assert summary["survived"] is None and summary["first_to_end"] == "sim" and summary["process_failed"]
     assert summary["processes"]["sim"]["signal"] == "SIGKILL"
     assert summary["processes"]["runtime"]["stopped_by_session"] == "SIGINT"
+
+
+def test_a_runtime_whose_hardware_goes_silent_exits_non_zero_with_one_line(tmp_path):
+    # It used to exit 0: a robot that stops sending is a fault, not the end of a job.
+    import subprocess
+    import sys
+
+    from stepmpc.link import free_tcp_endpoint
+
+    endpoint = free_tcp_endpoint()
+    cli = [sys.executable, "-m", "stepmpc.app.cli"]
+    sim = subprocess.Popen(cli + ["sim", "--scenario", "stand", "--duration", "0.5", "--listen", endpoint, "--log",
+                                  str(tmp_path / "e.npz")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        runtime = subprocess.run(cli + ["runtime", "--controller", "cp-bounded", "--scenario", "stand", "--connect",
+                                        endpoint], capture_output=True, text=True, timeout=180)
+    finally:
+        sim_out, _ = sim.communicate(timeout=120)
+    assert sim.returncode == 0 and json.loads(sim_out.splitlines()[-1])["end"] == "duration"
+    assert runtime.returncode == 1
+    assert runtime.stderr.strip().splitlines()[-1].endswith("the hardware went silent"), runtime.stderr
+    assert json.loads(runtime.stdout.splitlines()[-1])["end"] == "silent"

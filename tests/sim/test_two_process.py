@@ -151,6 +151,8 @@ def test_realtime_misses_are_the_packets_not_answered_before_the_next(tmp_path, 
     packet = _arm_and_first_packet(sim)
     unanswered = set(range(100, 500, 50))
     while packet.seq < 499:
+        if packet.drive_mode == DriveMode.DAMPING:  # this process stalled 20 ms (a loaded machine): re-arm
+            sim.client.arm()
         if packet.seq not in unanswered:
             sim.client.send(stand_command(sim.config, packet))
         packet = sim.client.next_packet()
@@ -161,8 +163,9 @@ def test_realtime_misses_are_the_packets_not_answered_before_the_next(tmp_path, 
     command, status = log["command"], log["status"]
     assert (command["arrival_tick"] >= command["seq"]).all()  # never before its packet went out
     answered_in_time = set(command["seq"][command["arrival_tick"] == command["seq"]].tolist())
-    armed = status["seq"][status["drive_mode"] == DriveMode.ARMED] - 1  # status k follows tick k - 1
-    misses = [n for n in armed.tolist() if n >= 0 and n not in answered_in_time]
+    # Status k follows tick k - 1; misses count while armed or damping (a watchdog trip under load).
+    expected = status["seq"][status["drive_mode"] != DriveMode.DISARMED] - 1
+    misses = [n for n in expected.tolist() if n >= 0 and n not in answered_in_time]
     assert outcome["deadline_misses"] == len(misses)
     assert unanswered <= set(misses)
 
