@@ -27,6 +27,20 @@ def stand_command(config, packet) -> JointCommand:
                         kd=np.full(n, STAND_KD))
 
 
+def corrupted_frame(rng: np.random.Generator, good: bytes) -> bytes:
+    """`good` as a link might corrupt it: random bytes instead, 1 to 8 bit flips, or cut short
+    (and then maybe extended). Its checksum never matches (but by a 2**-32 chance)."""
+    way = rng.integers(3)
+    if way == 0:
+        return rng.bytes(int(rng.integers(0, 2 * len(good))))
+    if way == 1:
+        flipped = bytearray(good)
+        for bit in rng.choice(8 * len(good), size=int(rng.integers(1, 9)), replace=False):
+            flipped[bit // 8] ^= 1 << (bit % 8)
+        return bytes(flipped)
+    return good[:int(rng.integers(0, len(good)))] + rng.bytes(int(rng.integers(0, 9)))
+
+
 class SimProcess:
     """`stepmpc sim` in a subprocess and a HardwareClient connected to it (or to `via`, a router)."""
 

@@ -8,38 +8,31 @@ import signal
 import numpy as np
 import pytest
 
-from stepmpc.messages import (CHECKSUM, HEADER, KINDS, ArmRequest, DriveMode, JointCommand, SensorPacket, encode,
-                              seal)
+from stepmpc.messages import CHECKSUM, HEADER, KINDS, ArmRequest, DriveMode, JointCommand, encode, seal
 from stepmpc.session_log import read_log
 
-from .conftest import stand_command
+from .conftest import corrupted_frame, stand_command
 
 HOSTILE_TICK = 60
 FUZZED_FRAMES = 150  # per key: seeded, so the same frames every run
 
 
 def _fuzzed(rng: np.random.Generator, good: bytes, robot_id: int) -> bytes:
-    """One malformed frame derived from `good`: random bytes, bit flips, a truncation, or a
-    re-sealed frame (a valid checksum) with a wrong header field or a non-finite payload value."""
-    way = rng.integers(6)
+    """One malformed frame derived from `good`: corrupted (`corrupted_frame`), or re-sealed (a
+    valid checksum: forged) with another robot id, a payload size not the kind's, or NaN or
+    infinity in the timestamp and a payload float."""
+    way = rng.integers(4)
     if way == 0:
-        return rng.bytes(int(rng.integers(0, 2 * len(good))))
-    if way == 1:
-        data = bytearray(good)
-        for bit in rng.choice(8 * len(good), size=int(rng.integers(1, 4)), replace=False):
-            data[bit // 8] ^= 1 << (bit % 8)
-        return bytes(data)
-    if way == 2:
-        return good[:int(rng.integers(0, len(good)))]
+        return corrupted_frame(rng, good)
     body = bytearray(good[:-CHECKSUM.size])
-    if way == 3:  # another robot
+    if way == 1:
         body[8:10] = int((robot_id + rng.integers(1, 100)) % 65536).to_bytes(2, "little")
-    elif way == 4:  # a payload size that is not the kind's
+    elif way == 2:
         body[12:16] = int(rng.integers(len(body), 2**32)).to_bytes(4, "little")
-    else:  # NaN or infinity in a float of the payload (every payload of these kinds has int64 first)
+    else:
         offset = HEADER.size + 8 * int(rng.integers(0, (len(body) - HEADER.size) // 8))
         body[offset:offset + 8] = np.float64(rng.choice([np.nan, np.inf, -np.inf])).tobytes()
-        body[24:32] = np.float64(np.nan).tobytes()  # the timestamp too, so an int64 hit is refused as well
+        body[24:32] = np.float64(np.nan).tobytes()  # the timestamp too: refused even where the hit is an int64
     return seal(bytes(body))
 
 

@@ -6,6 +6,8 @@ import pytest
 from stepmpc.messages import (CHECKSUM, HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket,
                               decode, encode, seal, wire_size)
 
+from .conftest import corrupted_frame
+
 
 def test_every_message_round_trips():
     for kind in KINDS:
@@ -60,39 +62,31 @@ def test_every_single_bit_flip_is_caught_by_the_checksum():
 
 
 def test_seeded_fuzz_over_every_kind_never_yields_anything_but_a_message_or_a_refusal():
-    # Bounded (a fixed number of frames per kind, one seed): random bytes, bit flips, truncations,
-    # extensions, and re-sealed frames (a valid checksum: forged, not corrupted) with random header
-    # fields and payload bytes. A frame decodes to its kind with finite values or is refused with a
-    # MessageError; no other exception, and a re-sealed frame is checked past the checksum.
+    # Bounded (a fixed number of frames per kind, one seed): corrupted frames, and re-sealed ones
+    # (a valid checksum: forged, not corrupted) with random bytes in the header after the version
+    # or in the payload. A frame decodes to its kind with finite values or is refused with a
+    # MessageError, no other exception; a forged one is checked past the checksum.
     rng = np.random.default_rng(2026)
     reasons = set()
     for kind in KINDS:
         good = encode(kind(seq=7), robot_id=3)
         for _ in range(400):
-            way = rng.integers(5)
-            if way == 0:
-                data = rng.bytes(int(rng.integers(0, 2 * len(good))))
-            elif way == 1:
-                flipped = bytearray(good)
-                for bit in rng.choice(8 * len(good), size=int(rng.integers(1, 9)), replace=False):
-                    flipped[bit // 8] ^= 1 << (bit % 8)
-                data = bytes(flipped)
-            elif way == 2:
-                data = good[:int(rng.integers(0, len(good)))] + rng.bytes(int(rng.integers(0, 9)))
-            else:
+            forged = bool(rng.integers(2))
+            if forged:
                 body = bytearray(good[:-CHECKSUM.size])
-                start = 6 if way == 3 else HEADER.size  # the header after magic and version, or the payload
+                start = 6 if rng.integers(2) else HEADER.size
                 for index in rng.integers(start, len(body), size=int(rng.integers(1, 4))):
                     body[index] = int(rng.integers(256))
                 data = seal(bytes(body))
+            else:
+                data = corrupted_frame(rng, good)
             try:
                 msg = decode(kind, data, robot_id=3)
             except MessageError as err:
                 reasons.add(err.reason)
-                if way >= 3:
-                    assert err.reason not in ("magic", "version", "checksum")
+                assert not forged or err.reason not in ("magic", "version", "checksum")
                 continue
-            assert isinstance(msg, kind) and way >= 3  # only a forged frame can be well-formed
+            assert isinstance(msg, kind) and forged  # only a forged frame can be well-formed
             for value in vars(msg).values():
                 assert np.all(np.isfinite(value))
     assert {"magic", "checksum", "kind", "robot_id", "size", "non_finite"} <= reasons
