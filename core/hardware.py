@@ -12,8 +12,9 @@ the same process, lockstep, for tests and benchmarks). Both keep the same contra
   the packet's; None before any command arrived. In-process it is bound to the packet exactly;
   over Zenoh a command can arrive a packet late (no order across keys), so a deterministic run
   gives the node a schedule on the packets' clock (`RuntimeNode(velocity=...)`).
-- `send(command)` answers the last packet; `arm(action)` arms, re-arms after a watchdog trip, or
-  disarms (ArmAction.DISARM: the watchdog then damps the joints).
+- `send(command)` answers the last packet (the command's seq is that packet's: the hardware takes
+  only answers to packets it sent recently, README "Faults"); `arm(action)` arms, re-arms after a
+  watchdog trip, or disarms (ArmAction.DISARM: the watchdog then damps the joints).
 - `rejected_messages` counts messages refused before they reached the controller.
 """
 

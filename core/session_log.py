@@ -13,7 +13,8 @@ seed give byte-identical files. Members:
     status/FIELD         one row per tick: stepmpc.messages.EmulatorStatus
     velocity/FIELD       one row per tick: the VelocityCommand published
     event/tick, event/time, event/text     arming, watchdog trips, pushes, the fall, the end
-    fault/tick, fault/reason, fault/detail rejected packets (reason: see messages.MessageError)
+    fault/tick, fault/reason, fault/detail every refusal: frames (reason: see messages.MessageError),
+                         commands (future, stale, repeated, invalid: stepmpc.sim.emulator), arm requests (arm_action)
 
 Units are those of the message fields (SI). Rows of one stream are in time order.
 """

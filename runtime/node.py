@@ -18,7 +18,8 @@ Refused commands. Each packet reports the last command the drives applied (`last
 the command answering packet s is applied by packet s + latency_ticks + 1, and the node allows
 APPLY_SLACK_TICKS more (in realtime one arrives a tick late). A command the drives did not apply
 by then (while armed) is counted in `unapplied_commands`, and the node says so on one line when
-that starts and when it ends: the hardware is refusing its commands (README, "Faults").
+that starts and when it ends: the hardware is refusing its commands (README, "Faults"), or they
+arrive too late.
 
 The node ends (`RuntimeStats.end`) on SIGINT/SIGTERM ("stopped"), when no sensor packet has
 come for `idle_timeout` s ("silent": the hardware stopped or went away) or none at all for
@@ -187,8 +188,9 @@ class RuntimeNode:
                 self.stats.unapplied_commands += 1
                 if self._unapplied_since is None:
                     self._unapplied_since = seq
-                    self.say(f"the hardware did not apply command {seq} (packet {packet.seq} reports command "
-                             f"{packet.last_command_seq} as the last applied): it is refusing this runtime's commands")
+                    self.say(f"the hardware did not apply command {seq} within {self._apply_horizon} ticks (packet "
+                             f"{packet.seq} reports command {packet.last_command_seq} as the last applied): it is "
+                             "refusing this runtime's commands, or they arrive late")
             elif self._unapplied_since is not None:
                 self.say(f"the hardware applies this runtime's commands again from command {seq} (the first "
                          f"not applied: {self._unapplied_since})")
