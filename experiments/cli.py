@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -53,16 +53,6 @@ def _directions(text: str) -> tuple[str, ...]:
     return parts
 
 
-def _shard(text: str) -> tuple[int, int]:
-    try:
-        index, count = (int(part) for part in text.split("/"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected I/N, e.g. 0/3") from None
-    if not 0 <= index < count:
-        raise argparse.ArgumentTypeError(f"shard {text}: need 0 <= I < N")
-    return index, count
-
-
 def _choices_list(choices):
     def parse(text: str) -> tuple[str, ...]:
         values = tuple(text.split(","))
@@ -80,7 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from .pushes import DIRECTIONS
     from .sweep import AFTER_PUSH_S, DEFAULT_IMPULSES, DEFAULT_PHASES, DEFAULT_SEEDS, GAITS
 
-    experiment = subparsers.add_parser("experiment", help="the paper's experiments, reproducible (sessions in a pool)")
+    experiment = subparsers.add_parser("experiment", help="the paper's experiments, reproducible (sessions on Dask)")
     group = experiment.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
 
     def common(parser, default_out: str, default_duration: float | None, push: bool = True,
@@ -97,7 +87,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             help="simulated seconds per session (default: " + (duration_default_text or (
                                 f"{default_duration:g}" if default_duration else "the scenario's")) + ")")
         parser.add_argument("--processes", type=int, default=None, metavar="N",
-                            help="sessions in parallel (default: one per core)")
+                            help="sessions in parallel on the local Dask cluster (default: one per core)")
+        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                            help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://HOST:8786) "
+                                 "instead of a local one; its workers need this code and config")
         parser.add_argument("--no-clips", action="store_true", help="skip the GIF clips")
         parser.add_argument("--quiet", action="store_true", help="no progress display")
 
@@ -127,8 +120,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "(name or path; default default: 0.5 m/s from 1 s, pushed from 6 s)")
     sweep.add_argument("--seeds", type=_int_list, default=DEFAULT_SEEDS, metavar="LIST",
                        help="comma-separated (default " + ",".join(map(str, DEFAULT_SEEDS)) + ")")
-    sweep.add_argument("--shard", type=_shard, default=None, metavar="I/N",
-                       help="run only every N-th job from the I-th (spread a sweep over machines)")
     sweep.set_defaults(func=run_sweep_command)
 
     wavefield = group.add_parser("wavefield", help="Fig. 1 and 3: walk over the wave field, slope from proprioception")
@@ -148,16 +139,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _check_processes(args) -> None:
     if args.processes is not None and args.processes < 1:
         raise SystemExit("stepmpc experiment: --processes must be >= 1")
+    if args.processes is not None and args.scheduler is not None:
+        raise SystemExit("stepmpc experiment: --processes is for the local cluster; the scheduler's workers "
+                         "are given by `dask worker`")
+
+
+@contextmanager
+def _campaign_errors(args):
+    """A campaign that cannot run on its cluster ends the command with its one-line reason."""
+    from .campaign import CampaignError
+
+    try:
+        yield
+    except CampaignError as err:
+        raise SystemExit(f"stepmpc experiment {args.experiment}: {err}") from None
 
 
 def run_comparison_command(args) -> int:
     from .push_comparison import run_push_comparison
 
     _check_processes(args)
-    figures = run_push_comparison(args.out, args.controllers, args.agf, args.seed, args.base, args.sim_duration,
-                                  escalate=not args.no_escalation, clips=not args.no_clips,
-                                  processes=args.processes, config_dir=args.config,
-                                  progress=None if args.quiet else sys.stderr)
+    with _campaign_errors(args):
+        figures = run_push_comparison(args.out, args.controllers, args.agf, args.seed, args.base, args.sim_duration,
+                                      escalate=not args.no_escalation, clips=not args.no_clips,
+                                      processes=args.processes, config_dir=args.config,
+                                      progress=None if args.quiet else sys.stderr, scheduler=args.scheduler)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0 if not any("error" in case for case in figures["cases"]) else 1
 
@@ -167,16 +173,15 @@ def run_sweep_command(args) -> int:
 
     _check_processes(args)
     try:
-        summary = run_push_sweep(args.out, args.controllers, args.impulses, args.directions, args.seeds, args.agf,
-                                 args.base, args.sim_duration, args.processes, args.shard, clips=not args.no_clips,
-                                 config_dir=args.config, progress=None if args.quiet else sys.stderr,
-                                 gait=args.gait, phases=args.phases, walk_base=args.walk_base)
+        with _campaign_errors(args):
+            summary = run_push_sweep(args.out, args.controllers, args.impulses, args.directions, args.seeds,
+                                     args.agf, args.base, args.sim_duration, args.processes, clips=not args.no_clips,
+                                     config_dir=args.config, progress=None if args.quiet else sys.stderr,
+                                     gait=args.gait, phases=args.phases, walk_base=args.walk_base,
+                                     scheduler=args.scheduler)
     except SweepSettingsError as err:
         raise SystemExit(f"stepmpc experiment push-sweep: {err}") from None
-    if "table" in summary:
-        print((Path(args.out) / "table.md").read_text(), end="")
-    else:
-        print(json.dumps({"jobs_done": summary["jobs_done"], "jobs_total": summary["jobs_total"]}))
+    print((Path(args.out) / "table.md").read_text(), end="")
     return 0 if not summary["errors"] else 1
 
 
@@ -184,9 +189,10 @@ def run_wavefield_command(args) -> int:
     from .wavefield import run_wavefield
 
     _check_processes(args)
-    figures = run_wavefield(args.out, args.controllers, args.agf, args.seed, args.scenario, args.sim_duration,
-                            clips=not args.no_clips, processes=args.processes, config_dir=args.config,
-                            progress=None if args.quiet else sys.stderr)
+    with _campaign_errors(args):
+        figures = run_wavefield(args.out, args.controllers, args.agf, args.seed, args.scenario, args.sim_duration,
+                                clips=not args.no_clips, processes=args.processes, config_dir=args.config,
+                                progress=None if args.quiet else sys.stderr, scheduler=args.scheduler)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0 if not any("error" in case for case in figures["cases"]) else 1
 

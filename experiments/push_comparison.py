@@ -40,8 +40,10 @@ def escalation_impulses(impulse: float) -> list[float]:
 def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = "on", seed: int = 0,
                         base: str = "push", sim_duration: float | None = None, escalate: bool = True,
                         clips: bool = True, processes: int | None = None, config_dir: str | None = None,
-                        progress=sys.stderr, command: str | None = None) -> dict:
-    """Run the comparison (see module docstring); returns the figures written to experiment.json."""
+                        progress=sys.stderr, command: str | None = None, scheduler: str | None = None) -> dict:
+    """Run the comparison (see module docstring) on Dask (experiments.campaign: a local cluster of
+    `processes` workers, or the cluster whose scheduler is at `scheduler`); returns the figures
+    written to experiment.json."""
     from stepmpc.config import active_overrides, load_config
 
     out_dir = Path(out_dir)
@@ -56,7 +58,8 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
     cases = [(c, a) for a in agf_settings for c in controllers]
     first = {case: PAPER_IMPULSE for case in cases}
     jobs = jobs_at(first)
-    results = run_campaign(jobs, run_push_job, out_dir, processes, progress=progress)
+    cluster = dict(scheduler=scheduler, config_dir=config_dir)
+    results = run_campaign(jobs, run_push_job, out_dir, processes, progress, **cluster)
     rows = {case: {"job": job.key, **results[job.key]} for case, job in zip(cases, jobs)}
     falls_at: dict[tuple[str, str], float | None] = {case: None for case in cases}
     if escalate:
@@ -65,7 +68,7 @@ def run_push_comparison(out_dir: Path, controllers: tuple[str, ...], agf: str = 
             if not pending:
                 break
             round_jobs = jobs_at({case: impulse for case in pending})
-            round_results = run_campaign(round_jobs, run_push_job, out_dir, processes, progress=progress)
+            round_results = run_campaign(round_jobs, run_push_job, out_dir, processes, progress, **cluster)
             survivors = []
             for case, job in zip(pending, round_jobs):
                 if round_results[job.key].get("survived"):

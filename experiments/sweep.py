@@ -11,10 +11,9 @@ actual one; each job records its push time, and each result the time since the l
 (experiments.metrics). Every session runs until AFTER_PUSH_S after its push, unless a total
 duration is given.
 
-Every grid point is one campaign job (experiments.campaign), so the sweep runs in a local process
-pool, resumes where it stopped, and can be split over machines with `--shard I/N` (each machine
-runs every N-th job into its own directory; copy the `results/` files into one directory and run
-the same command there without --shard: it finds every job done and writes the tables and plots).
+Every grid point is one campaign job (experiments.campaign), so the sweep runs on Dask (a local
+cluster, or the machines of a cluster given by its scheduler's address), stores each result as it
+comes back and resumes where it stopped.
 
 The figure of merit: the largest impulse survived per controller and direction, defined
 conservatively as the largest grid impulse at which every seed survived, and every smaller grid
@@ -244,11 +243,12 @@ def survival_panels(summary: dict, directions: list[str]) -> dict:
 
 def run_push_sweep(out_dir: Path, controllers: tuple[str, ...], impulses=DEFAULT_IMPULSES, directions=tuple(DIRECTIONS),
                    seeds=DEFAULT_SEEDS, agf: str = "on", base: str = "push", sim_duration: float | None = None,
-                   processes: int | None = None, shard: tuple[int, int] | None = None, clips: bool = True,
-                   config_dir: str | None = None, progress=sys.stderr, command: str | None = None,
-                   gait: str = "stand", phases: int = DEFAULT_PHASES, walk_base: str = "default") -> dict:
-    """Run (this shard of) the sweep (module docstring) and, when every job has a result, write
-    table.md, the figures and experiment.json; returns the aggregate (see `aggregate`).
+                   processes: int | None = None, clips: bool = True, config_dir: str | None = None,
+                   progress=sys.stderr, command: str | None = None, gait: str = "stand",
+                   phases: int = DEFAULT_PHASES, walk_base: str = "default", scheduler: str | None = None) -> dict:
+    """Run the sweep (module docstring) and write table.md, the figures and experiment.json;
+    returns the aggregate (see `aggregate`). `processes`: local Dask workers (default one per
+    core); `scheduler`: the address of a Dask cluster's scheduler to run on instead.
     `directions`: names or angles in degrees (experiments.pushes); `sim_duration` (s): every
     session's total, default AFTER_PUSH_S after its push; `gait`: stand, walk or both; `phases`:
     walking push times per stride; `base`, `walk_base`: the standing and walking base scenarios.
@@ -260,13 +260,12 @@ def run_push_sweep(out_dir: Path, controllers: tuple[str, ...], impulses=DEFAULT
     overrides = active_overrides()
     jobs, walking = sweep_jobs(controllers, impulses, directions, seeds, agf, gait, phases, base_path, walk_path,
                                sim_duration, config_dir, overrides)
-    results = run_campaign(jobs, run_push_job, out_dir, processes, shard, progress)
+    results = run_campaign(jobs, run_push_job, out_dir, processes, progress, scheduler=scheduler,
+                           config_dir=config_dir)
     summary = aggregate(results, jobs)
     summary["jobs_done"], summary["jobs_total"] = len(results), len(jobs)
     if walking:
         summary["walking"].update(walking)
-    if shard is not None and len(results) < len(jobs):
-        return summary  # this machine's share is done; the table waits for every shard's results
     labels = [direction_label(d) for d in directions]
     (out_dir / "table.md").write_text(tables(summary, labels, impulses))
     from .figures import survival_figure, sweep_figure

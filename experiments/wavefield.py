@@ -3,8 +3,8 @@
 The robot walks forward at the scenario's command (config/scenarios/wavefield.toml: 0.4 m/s over
 a sine terrain along x, wavelength 2 m, amplitude growing from 0 to 5 cm) without being given
 the terrain: the runtime estimates the slope at each touchdown from proprioception
-(`stepmpc.runtime.terrain`). One session per controller and AGF setting (eq. (15) on or off), in
-the campaign pool like the push experiments.
+(`stepmpc.runtime.terrain`). One session per controller and AGF setting (eq. (15) on or off), a
+campaign job on Dask like the push experiments.
 
 Per session: survived, fall time, the largest terrain amplitude crossed (the amplitude at the
 farthest x the CoM reached), the slope estimate's error against the true terrain at each
@@ -100,8 +100,10 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
 def run_wavefield(out_dir: Path, controllers: tuple[str, ...], agf: str = "on", seed: int = 0,
                   scenario: str = "wavefield", sim_duration: float | None = None, clips: bool = True,
                   processes: int | None = None, config_dir: str | None = None, progress=sys.stderr,
-                  command: str | None = None) -> dict:
-    """Run the experiment (see module docstring); returns the figures written to experiment.json."""
+                  command: str | None = None, scheduler: str | None = None) -> dict:
+    """Run the experiment (see module docstring) on Dask (experiments.campaign: a local cluster of
+    `processes` workers, or the cluster whose scheduler is at `scheduler`); returns the figures
+    written to experiment.json."""
     from stepmpc.config import active_overrides, load_config
     from stepmpc.config.scenario import load_scenario
 
@@ -112,7 +114,8 @@ def run_wavefield(out_dir: Path, controllers: tuple[str, ...], agf: str = "on", 
     overrides = active_overrides()
     cases = [(c, a) for a in AGF_CHOICES[agf] for c in controllers]
     jobs = [wavefield_job(c, a, seed, scenario, sim_duration, config_dir, overrides) for c, a in cases]
-    results = run_campaign(jobs, run_wavefield_job, out_dir, processes, progress=progress)
+    results = run_campaign(jobs, run_wavefield_job, out_dir, processes, progress, scheduler=scheduler,
+                           config_dir=config_dir)
     config = load_config(config_dir, overrides)
     figures: dict = {"cases": [], "figures": [], "clips": {}, "largest_amplitude_m": {}, "velocity_tracking": {}}
     rows = []

@@ -1,6 +1,6 @@
 """The experiments end to end, shortened, in lockstep: the push comparison's LMPC case (the
-paper's 28 N s forward push while standing), a two-job push sweep (its machinery: shards,
-resume, table, plot) and a two-job walking push sweep (push times over a stride, a direction by
+paper's 28 N s forward push while standing), a two-job push sweep (its machinery: resume,
+table, plot) and a two-job walking push sweep (push times over a stride, a direction by
 angle). Each session is two processes over Zenoh (stepmpc session)."""
 
 import json
@@ -58,17 +58,17 @@ def quick_base(path, push_start, walk_from=None):
     return path
 
 
-def test_push_sweep_shards_resume_and_tabulate(tmp_path):
+def test_push_sweep_resumes_and_tabulates(tmp_path):
     base = quick_base(tmp_path / "base.toml", 0.3)
     out = tmp_path / "sweep"
-    grid = dict(controllers=("lmpc",), impulses=(5.0, 10.0), directions=("left",), seeds=(0,), base=str(base),
-                sim_duration=0.8, processes=1, progress=None, command="test")
-    first = run_push_sweep(out, shard=(1, 2), **grid)
-    assert (first["jobs_done"], first["jobs_total"]) == (1, 2) and not (out / "table.md").exists()
+    grid = dict(controllers=("lmpc",), directions=("left",), seeds=(0,), base=str(base), sim_duration=0.8,
+                processes=1, progress=None, command="test")
+    first = run_push_sweep(out, impulses=(10.0,), **grid)
+    assert (first["jobs_done"], first["jobs_total"]) == (1, 1)
     (done,) = (out / "results").glob("*.json")
     stamp = done.stat().st_mtime_ns
-    summary = run_push_sweep(out, **grid)
-    assert done.stat().st_mtime_ns == stamp  # resumed: the shard's job was not run again
+    summary = run_push_sweep(out, impulses=(5.0, 10.0), **grid)
+    assert done.stat().st_mtime_ns == stamp  # resumed: the finished job was not run again
     assert summary["jobs_done"] == 2 and not summary["errors"]
     assert result_path(out, "lmpc-left-5Ns-agfon-s0").exists()
     assert set(summary["survival"]["lmpc AGF on"]["left"]) == {5.0, 10.0}

@@ -64,7 +64,7 @@ def test_report_refuses_a_directory_without_a_manifest(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["experiment", "push-sweep", "--impulses", "10,-5"], "must be > 0"),
     (["experiment", "push-sweep", "--directions", "forward,up"], "unknown push direction 'up'"),
-    (["experiment", "push-sweep", "--shard", "3/3"], "need 0 <= I < N"),
+    (["experiment", "push-sweep", "--shard", "0/2"], "unrecognized arguments"),
     (["experiment", "push-sweep", "--seeds", "1,x"], "integers"),
     (["experiment", "push-comparison", "--controllers", "lqr"], "unknown lqr"),
     (["experiment", "push-comparison", "--agf", "sometimes"], "invalid choice"),
