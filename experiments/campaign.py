@@ -21,7 +21,7 @@ its workers have died more than the scheduler's `distributed.scheduler.allowed-f
 3) times. A rerun of the campaign runs the failed jobs again.
 
 Results from different code never mix: before any job runs, every worker must show this process's
-code version and configuration hash (`environment`) and run one thread (a job sets process-wide
+code and configuration hashes (`environment`) and run one thread (a job sets process-wide
 environment variables for its session: experiments.jobs.session_overrides); a worker that differs
 is refused with a one-line CampaignError. Each job checks it again on the worker that runs it, so
 that a worker joining the cluster later cannot mix its results in either.
@@ -31,13 +31,14 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import io
 import json
 import logging
 import os
 import re
 import secrets
-import subprocess
+import shutil
 import sys
 import tempfile
 import threading
@@ -90,27 +91,34 @@ def _write_atomic(path: Path, obj: Any) -> None:
     tmp.replace(path)
 
 
-def _git(*args: str) -> str:
-    from stepmpc.paths import REPO_ROOT
-
-    return subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, check=True).stdout
+# The project's packages (pyproject.toml's package-dir), shortest name first: a file of a
+# subpackage is named after it, the same in a checkout (core/, codegen/, ...) and an installed
+# wheel (stepmpc/, stepmpc/codegen/, ...).
+CODE_PACKAGES = ("stepmpc", "stepmpc.codegen", "stepmpc.runtime", "stepmpc.sim", "stepmpc.app", "stepmpc.experiments")
+CODE_SUFFIXES = (".py", ".c", ".h")  # the Python and the C templates and sources that codegen uses
 
 
 @functools.cache
-def code_fingerprint() -> str:
-    """The code this process runs: the manifest's code version (commit, or installed package's
-    version) and, for a checkout with uncommitted changes, a hash of them, so that two checkouts
-    dirty in different ways differ. Computed once per process: the code it has loaded."""
-    from .manifest import code_version
+def code_hash() -> str:
+    """sha256 (16 hex digits) of the code this process runs: every Python and C file of the
+    project's packages (names and contents) and the generated tree's manifest (the hash of each
+    generated file). The same for a checkout and a wheel of one commit; computed once per
+    process, for the code it has loaded."""
+    from stepmpc.paths import MANIFEST, generated_dir
 
-    version = code_version()
-    if not version.endswith("+dirty"):
-        return version
-    try:
-        changes = _git("diff", "HEAD", "--no-ext-diff", "--binary")
-    except (OSError, subprocess.CalledProcessError):
-        return version
-    return f"{version}.{hashlib.sha256(changes.encode()).hexdigest()[:12]}"
+    files: dict[Path, str] = {}
+    for package in CODE_PACKAGES:
+        for directory in importlib.util.find_spec(package).submodule_search_locations:
+            for path in Path(directory).rglob("*"):
+                relative = path.relative_to(directory)
+                # stepmpc/data/ of a wheel: the configuration and generated tree, hashed apart
+                if path.suffix in CODE_SUFFIXES and "__pycache__" not in relative.parts and relative.parts[0] != "data":
+                    files[path.resolve()] = f"{package}/{relative.as_posix()}"
+    digest = hashlib.sha256()
+    for path, name in sorted(files.items(), key=lambda item: item[1]):
+        digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
+    digest.update(b"generated\0" + (generated_dir() / MANIFEST).read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def config_hash(config_dir: str | None = None) -> str:
@@ -128,8 +136,16 @@ def config_hash(config_dir: str | None = None) -> str:
 
 
 def environment(config_dir: str | None = None, threads: int = 1) -> dict[str, Any]:
-    """What a worker must share with the submitter: code, configuration hash, and its threads."""
-    return {"code": code_fingerprint(), "config": config_hash(config_dir), "threads": threads}
+    """What a worker must share with the submitter: code and configuration hashes, one thread;
+    and, to name the code in a refusal, its version (experiments.manifest.code_version)."""
+    return {"code": code_hash(), "version": _code_version(), "config": config_hash(config_dir), "threads": threads}
+
+
+@functools.cache
+def _code_version() -> str:
+    from .manifest import code_version
+
+    return code_version()
 
 
 def _worker_environment(config_dir: str | None, dask_worker=None) -> dict[str, Any]:
@@ -145,7 +161,7 @@ def mismatch(worker: str, found: dict[str, Any], expected: dict[str, Any]) -> st
     """One line on how worker `worker`'s environment differs from this one, or None."""
     differences = []
     if found["code"] != expected["code"]:
-        differences.append(f"code {found['code']} (here {expected['code']})")
+        differences.append(f"code {found['version']} {found['code']} (here {expected['version']} {expected['code']})")
     if found["config"] != expected["config"]:
         differences.append(f"config {found['config']} (here {expected['config']})")
     if found["threads"] != expected["threads"]:
@@ -195,7 +211,7 @@ def run_job(worker: Callable[[Job, Path], dict], job: Job, out_dir: Path, token:
         return result, pack_files(Path(scratch))
 
 
-def _dask_task(worker: Callable[[Job, Path], dict], job: Job, out_dir: str, token: str,
+def _dask_task(job: Job, worker: Callable[[Job, Path], dict], out_dir: str, token: str,
                expected: dict[str, Any], config_dir: str | None) -> tuple[dict, bytes | None]:
     """A job as a Dask task: the environment checked, the start announced, the job run."""
     from distributed import get_worker
@@ -256,8 +272,9 @@ class ProgressBar:
             line += f", about {_duration((time.monotonic() - self.start) / ran * (self.total - finished))} left"
         if last_key:
             line += f" (last: {last_key})"
-        if self.in_place:
+        if self.in_place:  # one terminal row, or the carriage return would redraw only its last
             end = "\n" if finished == self.total else ""
+            line = line[:shutil.get_terminal_size().columns - 1]
             print(f"\r\033[K{line}", end=end, file=self.stream, flush=True)
         else:
             print(line, file=self.stream, flush=True)
@@ -285,7 +302,7 @@ def _client(scheduler: str | None, processes: int | None, jobs: int) -> Iterator
     workers = min(processes or os.cpu_count() or 1, jobs)
     with dask.config.set({"distributed.scheduler.worker-saturation": ONE_JOB_PER_WORKER}), \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                         silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                         silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         yield client
 
 
@@ -350,9 +367,15 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
     with _client(scheduler, processes, len(todo)) as client:
         _check_workers(client, expected, config_dir)
         by_task = {f"{job.key}-{token}": job for job in todo}  # unique on a shared scheduler
-        client.subscribe_topic(EVENT_TOPIC, lambda event: event[1]["token"] == token and bar.started(event[1]["key"]))
-        futures = [client.submit(_dask_task, worker, job, str(out_dir), token, expected, config_dir,
-                                 key=task, pure=False) for task, job in by_task.items()]
+
+        def started(event: tuple[float, dict]) -> None:
+            _, announced = event
+            if announced["token"] == token:
+                bar.started(announced["key"])
+
+        client.subscribe_topic(EVENT_TOPIC, started)
+        futures = client.map(_dask_task, todo, key=list(by_task), pure=False, worker=worker, out_dir=str(out_dir),
+                             token=token, expected=expected, config_dir=config_dir)
         try:
             for future in as_completed(futures):
                 job = by_task[future.key]

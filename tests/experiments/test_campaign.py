@@ -105,9 +105,11 @@ def test_a_worker_with_several_threads_is_refused(tmp_path):
 def test_mismatch_names_every_difference():
     here = environment()
     assert mismatch("w", dict(here), here) is None
-    line = mismatch("tcp://10.0.0.2:4000", {"code": "abc1234", "config": "0" * 16, "threads": 1}, here)
-    assert line == f"worker tcp://10.0.0.2:4000 refused: code abc1234 (here {here['code']}), config {'0' * 16} " \
-                   f"(here {here['config']})"
+    other = {"code": "1" * 16, "version": "abc1234", "config": "0" * 16, "threads": 1}
+    line = mismatch("tcp://10.0.0.2:4000", other, here)
+    assert line == (f"worker tcp://10.0.0.2:4000 refused: code abc1234 {'1' * 16} (here {here['version']} "
+                    f"{here['code']}), config {'0' * 16} (here {here['config']})")
+    assert mismatch("w", {**here, "version": "another commit, the same files"}, here) is None
 
 
 def test_a_job_run_off_the_campaigns_machine_ships_its_files_back(tmp_path):
