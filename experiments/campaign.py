@@ -174,7 +174,7 @@ def mismatch(worker: str, found: dict[str, Any], expected: dict[str, Any]) -> st
 def pack_files(directory: Path) -> bytes:
     """Every file under `directory` as zip bytes (paths relative to it)."""
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as archive:  # the logs are compressed .npz already
         for path in sorted(directory.rglob("*")):
             if path.is_file():
                 archive.write(path, path.relative_to(directory).as_posix())
@@ -211,6 +211,39 @@ def run_job(worker: Callable[[Job, Path], dict], job: Job, out_dir: Path, token:
         return result, pack_files(Path(scratch))
 
 
+def take_cpu_pair(cpus: list[int], slot_dir: Path) -> tuple[tuple[int, int], int] | None:
+    """The CPU pair of the first free slot of this machine: slot i of n = len(cpus) is CPUs
+    cpus[i] and cpus[(i + 1) % n], held by an exclusive lock on `slot_dir/slot-<i>.lock` for as
+    long as the returned file descriptor stays open (the process lives). None if every slot is
+    taken or there are fewer than two CPUs. Returns (pair, descriptor)."""
+    import fcntl
+
+    if len(cpus) < 2:
+        return None
+    slot_dir.mkdir(parents=True, exist_ok=True)
+    for slot in range(len(cpus)):
+        descriptor = os.open(slot_dir / f"slot-{slot}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(descriptor)
+            continue
+        return (cpus[slot], cpus[(slot + 1) % len(cpus)]), descriptor
+    return None
+
+
+@functools.cache
+def _worker_cpus() -> tuple[int, int] | None:
+    """This worker process's CPU pair for its sessions (`take_cpu_pair` over the CPUs it may
+    use), taken once: a session pins its emulator and runtime to the first two CPUs it may use
+    (stepmpc.app.session), so without a pair each, the sessions of every worker of a machine
+    would share its first two cores."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    taken = take_cpu_pair(sorted(os.sched_getaffinity(0)), Path(tempfile.gettempdir()) / "stepmpc-cpu-slots")
+    return None if taken is None else taken[0]  # the descriptor stays open: the slot is this process's
+
+
 def _dask_task(job: Job, worker: Callable[[Job, Path], dict], out_dir: str, token: str,
                expected: dict[str, Any], config_dir: str | None) -> tuple[dict, bytes | None]:
     """A job as a Dask task: the environment checked, the start announced, the job run."""
@@ -220,6 +253,9 @@ def _dask_task(job: Job, worker: Callable[[Job, Path], dict], out_dir: str, toke
     refused = mismatch(dask_worker.address, _worker_environment(config_dir, dask_worker), expected)
     if refused:
         raise EnvironmentMismatch(refused)
+    cpus = _worker_cpus()
+    if cpus is not None:  # on the thread that runs the job: what its session's processes inherit
+        os.sched_setaffinity(0, cpus)
     dask_worker.log_event(EVENT_TOPIC, {"token": token, "key": job.key})
     return run_job(worker, job, Path(out_dir), token)
 

@@ -14,7 +14,8 @@ import dask
 import pytest
 
 from stepmpc.experiments.campaign import (CAMPAIGN_FILE, EnvironmentMismatch, Job, ProgressBar, environment,
-                                          mismatch, result_path, run_campaign, run_job, unpack_files)
+                                          mismatch, result_path, run_campaign, run_job, take_cpu_pair,
+                                          unpack_files)
 
 
 def square(job, out_dir):
@@ -124,6 +125,18 @@ def test_a_job_run_off_the_campaigns_machine_ships_its_files_back(tmp_path):
     assert result == {"y": 7} and not (out / "sessions/j/log.txt").exists()
     unpack_files(files, out)
     assert (out / "sessions/j/log.txt").read_text() == "x = 7"
+
+
+def test_workers_of_one_machine_take_cpu_pairs_of_their_own(tmp_path):
+    first, second, third = (take_cpu_pair([0, 1, 2], tmp_path) for _ in range(3))
+    assert (first[0], second[0], third[0]) == ((0, 1), (1, 2), (2, 0))
+    assert take_cpu_pair([0, 1, 2], tmp_path) is None  # more workers than CPUs: left as they are
+    os.close(second[1])  # its worker process ended
+    again = take_cpu_pair([0, 1, 2], tmp_path)
+    assert again[0] == (1, 2)
+    for _, descriptor in (first, third, again):
+        os.close(descriptor)
+    assert take_cpu_pair([5], tmp_path) is None
 
 
 def test_progress_shows_done_failed_running_and_time_left():
