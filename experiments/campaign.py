@@ -7,7 +7,8 @@ to a Dask cluster: a local one by default (one single-threaded worker process pe
 for the campaign and stopped after it), or the running cluster whose scheduler is at `scheduler`
 (e.g. tcp://HOST:8786). Results come back to this process as jobs finish and are written at once,
 one file per job (`<out>/results/<key>.json`, atomically), so an interrupted campaign resumes
-where it stopped: rerun it and the jobs with a result are kept.
+where it stopped: rerun it and the jobs with a result are kept. Each worker process takes a pair
+of its machine's CPUs for its sessions (`take_cpu_pair`).
 
 Where a job's files go: a worker that sees the campaign's directory (the same machine, or a shared
 file system: it finds this run's token in `<out>/campaign.json`) runs the job straight into it;
@@ -18,7 +19,8 @@ Failures are never dropped: an exception in the worker function is the job's res
 (`{"error": "Type: message"}`), stored and counted as failed; a job whose worker died (crashed,
 killed, its machine lost) is rerun by Dask on a worker still alive, and stored as an error once
 its workers have died more than the scheduler's `distributed.scheduler.allowed-failures` (default
-3) times. A rerun of the campaign runs the failed jobs again.
+3) times (with a worker-saturation of 1, ONE_JOB_PER_WORKER, only the job running counts a
+death). A rerun of the campaign runs the failed jobs again.
 
 Results from different code never mix: before any job runs, every worker must show this process's
 code and configuration hashes (`environment`) and run one thread (a job sets process-wide
@@ -109,11 +111,14 @@ def code_hash() -> str:
     files: dict[Path, str] = {}
     for package in CODE_PACKAGES:
         for directory in importlib.util.find_spec(package).submodule_search_locations:
-            for path in Path(directory).rglob("*"):
-                relative = path.relative_to(directory)
-                # stepmpc/data/ of a wheel: the configuration and generated tree, hashed apart
-                if path.suffix in CODE_SUFFIXES and "__pycache__" not in relative.parts and relative.parts[0] != "data":
-                    files[path.resolve()] = f"{package}/{relative.as_posix()}"
+            for folder, _, names in os.walk(directory, followlinks=True):  # a package may be a link
+                for name in names:
+                    path = Path(folder) / name
+                    relative = path.relative_to(directory)
+                    # stepmpc/data/ of a wheel: the configuration and generated tree, hashed apart
+                    if path.suffix in CODE_SUFFIXES and "__pycache__" not in relative.parts \
+                            and relative.parts[0] != "data":
+                        files[path.resolve()] = f"{package}/{relative.as_posix()}"
     digest = hashlib.sha256()
     for path, name in sorted(files.items(), key=lambda item: item[1]):
         digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
@@ -388,8 +393,8 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
         else:
             results[job.key] = stored
     bar = ProgressBar(progress, len(jobs), len(results), 0)
-    bar.show()
     if not todo:
+        bar.show()
         return {key: results[key] for key in keys}
 
     def store(job: Job, result: dict, files: bytes | None) -> None:
@@ -402,6 +407,7 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
     expected = environment(config_dir)
     with _client(scheduler, processes, len(todo)) as client:
         _check_workers(client, expected, config_dir)
+        bar.show()
         by_task = {f"{job.key}-{token}": job for job in todo}  # unique on a shared scheduler
 
         def started(event: tuple[float, dict]) -> None:

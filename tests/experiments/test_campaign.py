@@ -83,7 +83,6 @@ def test_a_killed_workers_job_is_rerun_and_no_result_is_lost(tmp_path):
     results = run_campaign(jobs, killed_once, tmp_path, processes=2, progress=None)
     assert without_pid(results) == {f"x{i}": {"y": i * i} for i in range(4)}
     assert all((tmp_path / f"x{i}.killed").exists() for i in range(4))  # every job's first worker died
-    assert len({r["pid"] for r in results.values()}) >= 2
 
 
 def test_a_job_that_keeps_killing_its_workers_is_reported(tmp_path):

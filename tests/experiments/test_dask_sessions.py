@@ -87,9 +87,8 @@ def scheduler(tmp_path):
         return address
 
     yield start
-    for process in reversed(started):
+    for process in reversed(started):  # the workers first, each stopped before the scheduler goes
         process.terminate()
-    for process in started:
         try:
             process.wait(timeout=30)
         except subprocess.TimeoutExpired:
