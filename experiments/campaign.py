@@ -41,6 +41,7 @@ import os
 import re
 import secrets
 import shutil
+import signal
 import sys
 import tempfile
 import threading
@@ -265,6 +266,14 @@ def _dask_task(job: Job, worker: Callable[[Job, Path], dict], out_dir: str, toke
     return run_job(worker, job, Path(out_dir), token)
 
 
+def dask_setup(worker: Any) -> None:
+    """Dask's preload hook, run in each worker process of the local cluster as it starts
+    (`LocalCluster(preload=[this module])`): Ctrl-C reaches every process of the terminal, and the
+    submitter stops its workers itself, so a worker swallows it rather than print a traceback. A
+    handler, not SIG_IGN: a session's processes, started later, keep the default and stop too."""
+    signal.signal(signal.SIGINT, lambda number, frame: None)
+
+
 def _duration(seconds: float) -> str:
     if seconds < 120:
         return f"{seconds:.0f} s"
@@ -343,7 +352,7 @@ def _client(scheduler: str | None, processes: int | None, jobs: int) -> Iterator
     workers = min(processes or os.cpu_count() or 1, jobs)
     with dask.config.set({"distributed.scheduler.worker-saturation": ONE_JOB_PER_WORKER}), \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                         silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+                         silence_logs=logging.CRITICAL, preload=[__name__]) as cluster, Client(cluster) as client:
         yield client
 
 
