@@ -6,8 +6,9 @@ runs one job and returns its JSON-serialisable result. `run_campaign` sends ever
 to a Dask cluster: a local one by default (one single-threaded worker process per core, started
 for the campaign and stopped after it), or the running cluster whose scheduler is at `scheduler`
 (e.g. tcp://HOST:8786). Results come back to this process as jobs finish and are written at once,
-one file per job (`<out>/results/<key>.json`, atomically), so an interrupted campaign resumes
-where it stopped: rerun it and the jobs with a result are kept. Each worker process takes a pair
+one file per job (`<out>/results/<key>.json`, atomically, with the code and configuration hashes
+that made it), so an interrupted campaign resumes where it stopped: rerun it and the jobs with a
+result are kept. Each worker process takes a pair
 of its machine's CPUs for its sessions (`take_cpu_pair`).
 
 Where a job's files go: a worker that sees the campaign's directory (the same machine, or a shared
@@ -409,11 +410,12 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
     def store(job: Job, result: dict, files: bytes | None) -> None:
         if files is not None:
             unpack_files(files, out_dir)
-        _write_atomic(result_path(out_dir, job.key), {"job": job.params, "result": result})
+        _write_atomic(result_path(out_dir, job.key), {"job": job.params, "result": result, "code": code})
         results[job.key] = result
         bar.finished(job.key, "error" in result)
 
     expected = environment(config_dir)
+    code = {name: expected[name] for name in ("code", "version", "config")}  # what made each result
     with _client(scheduler, processes, len(todo)) as client:
         _check_workers(client, expected, config_dir)
         bar.show()

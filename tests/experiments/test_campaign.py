@@ -65,6 +65,7 @@ def test_two_workers_give_the_results_of_the_jobs_run_directly(tmp_path):
     assert len({r["pid"] for r in results.values()} | {os.getpid()}) == 3  # two worker processes, not this one
     stored = json.loads(result_path(tmp_path / "cluster", "x3").read_text())
     assert stored["job"] == {"x": 3} and stored["result"] == results["x3"]
+    assert stored["code"] == {name: environment()[name] for name in ("code", "version", "config")}
 
 
 def test_resume_keeps_finished_jobs_and_reruns_failed_ones(tmp_path):
