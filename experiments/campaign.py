@@ -20,8 +20,10 @@ Failures are never dropped: an exception in the worker function is the job's res
 (`{"error": "Type: message"}`), stored and counted as failed; a job whose worker died (crashed,
 killed, its machine lost) is rerun by Dask on a worker still alive, and stored as an error once
 its workers have died more than the scheduler's `distributed.scheduler.allowed-failures` (default
-3) times (with a worker-saturation of 1, ONE_JOB_PER_WORKER, only the job running counts a
-death). A rerun of the campaign runs the failed jobs again.
+3) times. Dask blames a dead worker on every job it had been sent, so this process keeps no more
+jobs in the cluster than it has worker threads: a worker is sent its next job once its last is
+done, and a job is not blamed for a death it only queued behind. A rerun of the campaign runs
+the failed jobs again.
 
 Results from different code never mix: before any job runs, every worker must show this process's
 code and configuration hashes (`environment`) and run one thread (a job sets process-wide
@@ -36,6 +38,7 @@ import functools
 import hashlib
 import importlib.util
 import io
+import itertools
 import json
 import logging
 import os
@@ -58,10 +61,6 @@ CAMPAIGN_FILE = "campaign.json"
 CONNECT_TIMEOUT_S = 20.0   # to reach a scheduler given by address
 WORKER_WAIT_S = 60.0       # for a scheduler's first worker
 EVENT_TOPIC = "stepmpc-campaign"  # workers announce here each job they start (the progress bar's "running")
-# The scheduler's worker-saturation: a worker is sent its next job only when its job is done. Dask
-# blames a dead worker on every task sent to it, and a job queued behind one that crashed its
-# worker must not be reported as a killer.
-ONE_JOB_PER_WORKER = 1.0
 
 
 @dataclass(frozen=True)
@@ -339,7 +338,6 @@ class ProgressBar:
 def _client(scheduler: str | None, processes: int | None, jobs: int) -> Iterator[Any]:
     """A Dask client: of the cluster at `scheduler`, else of a local cluster of `processes`
     single-threaded worker processes (default one per core; never more than `jobs`)."""
-    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -351,9 +349,8 @@ def _client(scheduler: str | None, processes: int | None, jobs: int) -> Iterator
             yield client
         return
     workers = min(processes or os.cpu_count() or 1, jobs)
-    with dask.config.set({"distributed.scheduler.worker-saturation": ONE_JOB_PER_WORKER}), \
-            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                         silence_logs=logging.CRITICAL, preload=[__name__]) as cluster, Client(cluster) as client:
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.CRITICAL, preload=[__name__]) as cluster, Client(cluster) as client:
         yield client
 
 
@@ -427,10 +424,21 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
                 bar.started(announced["key"])
 
         client.subscribe_topic(EVENT_TOPIC, started)
-        futures = client.map(_dask_task, todo, key=list(by_task), pure=False, worker=worker, out_dir=str(out_dir),
-                             token=token, expected=expected, config_dir=config_dir)
+        waiting = iter(by_task.items())
+        finished = as_completed()
+
+        def send_while_threads_free() -> None:
+            """Jobs for the worker threads free now (workers come and go), and always one when
+            none is out: the loop below ends when none is, and a job waits for a worker to join."""
+            in_flight = finished.count()
+            room = max(sum(client.nthreads().values()) - in_flight, 0 if in_flight else 1)
+            for task, job in itertools.islice(waiting, room):
+                finished.add(client.submit(_dask_task, job, worker, str(out_dir), token, expected, config_dir,
+                                           key=task, pure=False))
+
+        send_while_threads_free()
         try:
-            for future in as_completed(futures):
+            for future in finished:
                 job = by_task[future.key]
                 try:
                     result, files = future.result()
@@ -444,6 +452,7 @@ def run_campaign(jobs: Iterable[Job], worker: Callable[[Job, Path], dict], out_d
                 except Exception as err:  # the task itself failed on the worker (e.g. its result did not pickle)
                     result, files = {"error": f"{type(err).__name__}: {err}"}, None
                 store(job, result, files)
+                send_while_threads_free()
         finally:
             client.unsubscribe_topic(EVENT_TOPIC)
             bar.close()

@@ -76,8 +76,7 @@ def scheduler(tmp_path):
     def start(workers: int, env=None) -> str:
         file = tmp_path / f"scheduler-{len(started)}.json"
         started.append(_dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                             "--scheduler-file", str(file), log=log,
-                             env={**os.environ, "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}))  # README
+                             "--scheduler-file", str(file), log=log))
         _wait_for(file, "dask scheduler")
         started.append(_dask("worker", "--scheduler-file", str(file), "--nworkers", str(workers), "--nthreads", "1",
                              "--no-dashboard", "--host", "127.0.0.1", env=env, log=log))
