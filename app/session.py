@@ -12,6 +12,12 @@ CPU of their own (`--cpu`); with `--realtime` both also run as realtime processe
     summary.json   the figures of stepmpc.app.summary
     *.png          plots (stepmpc.app.plots)
     sim.out, runtime.out   each process's own output
+
+Model mismatch: `--sim-set SECTION.KEY=VALUE` (as `stepmpc --set`, repeatable) changes the
+configuration of the emulator only, on top of any `--set`: the robot it emulates (torso mass,
+link inertias, friction: `robot.link[0].mass=9.37`, `hardware.contact.lateral_friction=0.6`) or
+its faults (`hardware.faults.sensor.loss=0.05`), while the runtime keeps the nominal model. The
+summary's `sim_overrides` lists them.
 """
 
 from __future__ import annotations
@@ -46,6 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--out", metavar="DIR", default=None, help="output directory (default: sessions/SCENARIO-CONTROLLER-sSEED)")
     session.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     session.add_argument("--quiet", action="store_true", help="no progress display")
+    session.add_argument("--sim-set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="sim_overrides",
+                         help="override a configuration value of the emulator only (model mismatch, faults; "
+                              "TOML syntax, repeatable), e.g. --sim-set robot.link[0].mass=9.37")
     session.set_defaults(func=run_session_command)
 
 
@@ -115,10 +124,12 @@ def _sim_outcome(sim_output: Path) -> dict:
 
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
-                config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
-    """Run one session (see module docstring) and return its summary."""
+                config_dir: str | None = None, plots: bool = True, progress=sys.stderr,
+                sim_overrides: list[str] = ()) -> dict:
+    """Run one session (see module docstring) and return its summary. `sim_overrides`:
+    `SECTION.KEY=VALUE` for the emulator only (model mismatch, faults)."""
     from stepmpc.codegen.build import shared_library
-    from stepmpc.config import load_config
+    from stepmpc.config import OVERRIDES_ENV, active_overrides, load_config
     from stepmpc.config.scenario import load_scenario
     from stepmpc.link import free_tcp_endpoint
     from stepmpc.session_log import read_log
@@ -126,6 +137,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     from .summary import summarize, write_summary
 
     config = load_config(config_dir)
+    sim_overrides = active_overrides() + list(sim_overrides)
+    load_config(config_dir, sim_overrides)  # refuse a bad --sim-set before starting anything
     loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
     if duration is not None and not duration > 0:
         raise ValueError(f"--duration must be > 0 s (got {duration})")
@@ -156,7 +169,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         runtime_args += ["--cpu", str(cpus[1])]
     start = time.perf_counter()
     with open(out / "sim.out", "w") as sim_out, open(out / "runtime.out", "w") as runtime_out:
-        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT)
+        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT,
+                               env={**os.environ, OVERRIDES_ENV: json.dumps(sim_overrides)})
         runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out,
                                    stderr=subprocess.STDOUT)
         watcher = None
@@ -190,6 +204,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}
+    if sim_overrides != active_overrides():
+        summary["sim_overrides"] = sim_overrides[len(active_overrides()):]
     if realtime:  # what each process got of [hardware.realtime] (a refused priority runs unprivileged)
         runtime_meta = json.loads(str(runtime_log["meta"])) if runtime_log is not None else {}
         summary["scheduling"] = {"emulator": sim_outcome.get("scheduling"), "runtime": runtime_meta.get("scheduling")}
@@ -204,6 +220,6 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
 def run_session_command(args) -> int:
     summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
                           args.duration, args.oracle, args.config, plots=not args.no_plots,
-                          progress=None if args.quiet else sys.stderr)
+                          progress=None if args.quiet else sys.stderr, sim_overrides=args.sim_overrides)
     print(json.dumps(summary, indent=2))
     return 0 if summary["survived"] else 1

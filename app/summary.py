@@ -345,6 +345,8 @@ def summarize(emulator_log, runtime_log: dict[str, Any] | None, controller: str,
         "estimation_error": {"position_m": None, "velocity_mps": None, "tilt_deg": None},
         "realtime_factor": float(time[-1] / wall_time_s) if time.size and wall_time_s > 0 else None,
     }
+    if "faults" in outcome:  # what the injected faults did (stepmpc.sim.faults)
+        summary["faults"] = outcome["faults"]
     if status and "drive_mode" in status:
         summary["final_drive_mode"] = int(status["drive_mode"][-1])
     pushes = push_events(emulator_log.streams.get("event", {}))

@@ -13,10 +13,16 @@ n + latency_ticks, i.e. from packet n + latency_ticks to packet n + latency_tick
 reports in `last_command_seq` and `joint_torque` the command and torque applied in the tick that
 ended at k. Units SI; world frame x forward, y left, z up; joint vectors in
 `RobotConfig.actuated_joint_names` order.
+
+Faults (`[hardware.faults]`, off by default; `stepmpc.sim.faults`): the latency of each command
+jitters, the IMU has a constant bias and scaled noise, the encoders an offset, the torque limits
+a derating; `link_faults` is what the node (or the in-process hardware) passes packets and
+commands through.
 """
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -32,6 +38,7 @@ from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState,
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 from .body import PybulletBody
+from .faults import LatencyJitter, LinkFaults
 from .rotor import emulator_robot
 from .terrain import load_terrain
 
@@ -103,9 +110,28 @@ class Emulator:
         self.substeps = self.hw.physics_steps_per_tick
         limits = self.model.joint_limits()
         self.effort_limit = np.array([j["effort"] for j in limits])
+        faults = self.hw.faults
+        if faults.torque_limit_scale != 1.0:
+            self.effort_limit = self.effort_limit * faults.torque_limit_scale
+        self.imu_noise = self.hw.imu if faults.imu_noise_scale == 1.0 else dataclasses.replace(
+            self.hw.imu, **{name: getattr(self.hw.imu, name) * faults.imu_noise_scale
+                            for name in ("gyro_std", "gyro_bias_walk", "accel_std", "accel_bias_walk",
+                                         "orientation_std", "orientation_bias_walk")})
+        self.encoder_offset = self._encoder_offset(faults.encoder_offset)
         self.velocity_limit = np.array([j["velocity"] for j in limits])
         self._build_world()
         self.reset()
+
+    def _encoder_offset(self, offsets: dict[str, float]) -> np.ndarray | None:
+        """The measured angles' constant offsets, rad, per actuated joint (None: none)."""
+        names = list(self.robot.actuated_joint_names)
+        for name in offsets:
+            if name not in names:
+                raise ConfigError("hardware", f"faults.encoder_offset.{name}",
+                                  f"no actuated joint named {name!r} (joints: {', '.join(names)})")
+        if not any(offsets.values()):
+            return None
+        return np.array([offsets.get(name, 0.0) for name in names])
 
     # ----------------------------------------------------------------- world
     def _build_world(self) -> None:
@@ -145,6 +171,9 @@ class Emulator:
         """Back to the scenario's initial state, drives DISARMED (call `arm()`), noise re-seeded.
         Returns sensor packet 0."""
         self.rng = np.random.default_rng(self.seed)
+        self.link_faults = LinkFaults(self.hw.faults, self.seed)
+        self.latency = LatencyJitter(self.hw.latency_ticks, self.hw.faults.latency_jitter_ticks, self.seed)
+        self.superseded_commands = 0  # jitter: commands due after a newer one acted, dropped
         position, quat = self._initial_pose()
         self.body.set_state(position, quat, self.robot.nominal_joint_vector())
         pybullet.resetBaseVelocity(self.body.id, list(self.scenario.initial.base_velocity), [0, 0, 0],
@@ -162,8 +191,8 @@ class Emulator:
         self.applied_torque = np.zeros(len(self.body.joint_ids))
         self.push_force = np.zeros(3)
         self.push_point = np.zeros(3)
-        self.gyro_bias = np.zeros(3)
-        self.accel_bias = np.zeros(3)
+        self.gyro_bias = np.array(self.hw.faults.imu_gyro_bias, dtype=float)
+        self.accel_bias = np.array(self.hw.faults.imu_accel_bias, dtype=float)
         self.orientation_bias = np.zeros(3)
         self.fall: FallInfo | None = None
         self._state: PhysicsState | None = None
@@ -220,13 +249,18 @@ class Emulator:
             return False
         self.last_received_seq = command.seq
         self.last_valid_tick = tick
-        self.pending.append((tick + self.hw.latency_ticks, command))
+        # In the order they come due (with latency jitter not that of arrival).
+        bisect.insort(self.pending, (tick + self.latency.draw(), command), key=lambda due: due[0])
         return True
 
     def _update_drive(self) -> None:
         """Make the newest command due at this tick active; trip the watchdog on silence."""
         while self.pending and self.pending[0][0] <= self.seq:
-            self.active = self.pending.pop(0)[1]
+            command = self.pending.pop(0)[1]
+            if self.active is not None and command.seq < self.active.seq:
+                self.superseded_commands += 1  # latency jitter: a newer command already acts
+                continue
+            self.active = command
         if self.drive_mode == DriveMode.ARMED:
             silence = (self.seq - self.last_valid_tick) * self.hw.tick_period
             if silence > self.hw.watchdog_timeout:
@@ -278,6 +312,11 @@ class Emulator:
                 return np.array(push.force, float), self.body.link_index[push.link], pos + rot @ np.array(push.point)
         return np.zeros(3), -1, np.zeros(3)
 
+    def fault_counts(self) -> dict[str, int]:
+        """What the injected faults did so far: the link's (`LinkFaults.counts`) and the commands
+        superseded under latency jitter."""
+        return {**self.link_faults.counts(), "command_superseded": self.superseded_commands}
+
     def tick(self, command: JointCommand | None = None) -> SensorPacket:
         """One hardware tick: receive `command` (None: nothing arrived), apply the due command,
         step the physics 1 / tick_rate s, return the next sensor packet."""
@@ -321,17 +360,19 @@ class Emulator:
 
     # ----------------------------------------------------------------- sensors
     def _drift_biases(self) -> None:
-        root_dt = math.sqrt(self.hw.tick_period)
-        self.gyro_bias += self.rng.normal(0.0, self.hw.imu.gyro_bias_walk * root_dt, 3)
-        self.accel_bias += self.rng.normal(0.0, self.hw.imu.accel_bias_walk * root_dt, 3)
-        self.orientation_bias += self.rng.normal(0.0, self.hw.imu.orientation_bias_walk * root_dt, 3)
+        root_dt, imu = math.sqrt(self.hw.tick_period), self.imu_noise
+        self.gyro_bias += self.rng.normal(0.0, imu.gyro_bias_walk * root_dt, 3)
+        self.accel_bias += self.rng.normal(0.0, imu.accel_bias_walk * root_dt, 3)
+        self.orientation_bias += self.rng.normal(0.0, imu.orientation_bias_walk * root_dt, 3)
 
     def sensor_packet(self) -> SensorPacket:
         """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
-        enc, imu, rng = self.hw.encoder, self.hw.imu, self.rng
+        enc, imu, rng = self.hw.encoder, self.imu_noise, self.rng
         state = self._physics_state()
         q, qd, rot = state.q, state.qd, state.base_rotation
         q_meas = q + rng.normal(0.0, enc.position_std, q.shape) if enc.position_std else q.copy()
+        if self.encoder_offset is not None:
+            q_meas += self.encoder_offset
         if enc.position_resolution > 0.0:
             q_meas = np.round(q_meas / enc.position_resolution) * enc.position_resolution
         qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)

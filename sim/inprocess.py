@@ -6,7 +6,9 @@ It keeps the emulator node's lockstep semantics (`stepmpc.sim.node`): the robot 
 until armed; the command answering packet n arrives at tick n and acts from tick
 n + latency_ticks; packet n + 1 comes out after tick n's physics. The run ends, and
 `next_packet` raises TimeoutError as a silent robot would, at the scenario's duration (or
-`duration` s) or when the robot falls.
+`duration` s) or when the robot falls. Packets and commands pass through the emulator's
+`link_faults` as on the link (`stepmpc.sim.node`): a tick whose packet is lost (or held back)
+runs on, with no command, until a packet newer than the last one arrives.
 """
 
 from __future__ import annotations
@@ -45,14 +47,22 @@ class InProcessHardware:
         if self._packet is None:
             self._packet = em.reset()
         else:
-            if em.fallen or em.seq >= self.n_ticks:
-                raise TimeoutError("the emulated robot stopped (scenario over or fallen)")
-            self._packet = em.tick(self._command)
-            self._command = None
-            if self._on_tick is not None:
-                self._on_tick(em)
-            if em.fallen or em.seq >= self.n_ticks:
-                raise TimeoutError("the emulated robot stopped (scenario over or fallen)")
+            newest = self._packet.seq
+            while True:
+                if em.fallen or em.seq >= self.n_ticks:
+                    raise TimeoutError("the emulated robot stopped (scenario over or fallen)")
+                for command in em.link_faults.commands([self._command] if self._command is not None else []):
+                    em.receive(command)
+                self._command = None
+                packet = em.tick()
+                if self._on_tick is not None:
+                    self._on_tick(em)
+                if em.fallen or em.seq >= self.n_ticks:
+                    raise TimeoutError("the emulated robot stopped (scenario over or fallen)")
+                arrived = [p for p in em.link_faults.sensor.through(packet) if p.seq > newest]
+                if arrived:  # the runtime acts on the newest packet
+                    self._packet = max(arrived, key=lambda p: p.seq)
+                    break
         command = em.velocity_command() if self._velocity is None else self._velocity(em.time)
         self._binding.offer(dataclasses.replace(command, seq=em.seq))
         self._binding.bind(self._packet.seq)

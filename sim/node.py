@@ -24,6 +24,13 @@ re-published every 50 ms so a late subscriber still gets it. Then:
   n), so that the packet goes out on time. With `realtime` settings (`stepmpc sim --realtime`:
   `stepmpc.realtime`, `[hardware.realtime]`) the garbage collector runs between tick n's physics
   and the sleep until packet n + 1.
+
+Faults (`[hardware.faults]`, `stepmpc.sim.faults`): every sensor packet after packet 0 goes out,
+and every command reaches the drivers, through the emulator's `link_faults` (lost, duplicated,
+reordered). In lockstep the node waits only for the answer to a packet that reached the runtime
+(a lost one has none: the tick goes on at once, and counts as a deadline miss), and a packet that
+arrives together with a newer one (reordered, duplicated) goes out once the newer one's answer is
+in: the runtime, which acts on the newest packet, drops it, and the run stays deterministic.
 """
 
 from __future__ import annotations
@@ -86,6 +93,9 @@ class EmulatorNode:
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
         self._published_content: dict[str, object] = {}  # per slow key, the content last published
         self._published_seq = 0  # the newest sensor packet out: commands arrive at its tick
+        self._awaited = None  # lockstep: the packet out that the runtime is to answer (None: none went out)
+        self._answer_in = False  # lockstep: its answer came over the link (before the link's faults)
+        self._late: list = []  # lockstep: packets out once that answer is in (older than it)
         # Arm requests before commands: a re-arm, then the commands that follow it (Zenoh keeps
         # the order of one key's messages, not across keys).
         inbound = ((self.keys.arm, ArmRequest), (self.keys.command, JointCommand))
@@ -176,9 +186,26 @@ class EmulatorNode:
             oracle = em.oracle_state()
             self.pub["oracle"].put(oracle)
             rec.record("oracle", oracle)
-        self.pub["sensor"].put(packet)
+        self._send_sensor(packet)
         self._published_seq = packet.seq
         rec.record("sensor", packet)
+
+    def _send_sensor(self, packet) -> None:
+        """Put `packet` on the link through its faults (packet 0, the one re-published until the
+        arm request, without). Lockstep: see the module docstring."""
+        arriving = [packet] if packet.seq == 0 else self.emulator.link_faults.sensor.through(packet)
+        if not self.lockstep:
+            for out in arriving:
+                self.pub["sensor"].put(out)
+            return
+        newest = max(arriving, key=lambda p: p.seq, default=None)
+        if newest is not None and (self._awaited is None or newest.seq > self._awaited.seq):
+            self.pub["sensor"].put(newest)
+            arriving.remove(newest)
+            self._awaited, self._answer_in = newest, False
+        else:
+            self._answer_in = True  # nothing new went out: no answer to wait for
+        self._late = arriving
 
     def _publish_telemetry(self) -> None:
         """Status and ground truth, after the packet, at the telemetry rate or when the drives
@@ -222,8 +249,10 @@ class EmulatorNode:
         packet out); True if one answers that packet."""
         em = self.emulator
         tick = self._published_seq if tick is None else tick
+        awaited = self._awaited.seq if self._awaited is not None else None
+        self._answer_in = self._answer_in or any(command.seq == awaited for command in commands)
         fresh = False
-        for command in commands:
+        for command in em.link_faults.commands(commands):
             refused = em.rejected_commands
             if em.receive(command, tick):
                 self.recorder.record("command", command, arrival_tick=tick)
@@ -254,18 +283,22 @@ class EmulatorNode:
             self.run_wall_time = time.perf_counter() - start
         return self._finish(end)
 
-    def _await_command(self, packet, fresh: bool) -> bool:
-        """Lockstep: wait for the command answering `packet` (re-publishing the packet every
-        REPUBLISH_PERIOD) up to `lockstep_timeout`; whether it came."""
+    def _await_command(self, fresh: bool) -> bool:
+        """Lockstep: wait for the command answering the packet out (re-publishing the packet
+        every REPUBLISH_PERIOD) up to `lockstep_timeout`, if one reached the runtime; whether a
+        command answering it reached the drivers (or `fresh`: one did before)."""
         em = self.emulator
         fresh = self._receive(self._drain()) or fresh
         next_republish = time.perf_counter() + REPUBLISH_PERIOD
         give_up = time.perf_counter() + em.hw.lockstep_timeout
-        while not fresh and time.perf_counter() < give_up:
-            fresh = self._receive(self._drain(block_until=min(next_republish, give_up)))
-            if not fresh and time.perf_counter() >= next_republish:
-                self.pub["sensor"].put(packet)
+        while not self._answer_in and time.perf_counter() < give_up:
+            fresh = self._receive(self._drain(block_until=min(next_republish, give_up))) or fresh
+            if not self._answer_in and time.perf_counter() >= next_republish:
+                self.pub["sensor"].put(self._awaited)
                 next_republish += REPUBLISH_PERIOD
+        for late in self._late:
+            self.pub["sensor"].put(late)
+        self._late = []
         return fresh
 
     def _run_ticks(self, n_ticks: int, packet, fresh: bool, start: float) -> str:
@@ -280,7 +313,7 @@ class EmulatorNode:
                 if abs(em.time - t0) < 0.5 * period:
                     self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
             if self.lockstep:
-                fresh = self._await_command(packet, fresh)
+                fresh = self._await_command(fresh)
                 packet = em.tick()
                 self._publish_packet(packet)
             else:
@@ -320,6 +353,8 @@ class EmulatorNode:
                    "rejected_messages": self.counters.rejected + em.rejected_commands}
         if not self.lockstep:
             outcome["overruns"] = self.counters.overruns
+        if em.hw.faults.active:
+            outcome["faults"] = em.fault_counts()
         self.recorder.event(em.seq, em.time, f"end: {end}")
         self.recorder.meta["outcome"] = outcome
         return outcome

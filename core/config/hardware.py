@@ -1,12 +1,13 @@
 """The robot's hardware as the emulator reproduces it (`config/hardware.toml`).
 
 Physics and hardware-tick rates, command latency, sensor noise, the drivers' watchdog and
-damping mode, the rotor-inertia treatment, the Zenoh link endpoints and how realtime runs are
-scheduled. Units SI.
+damping mode, the rotor-inertia treatment, the Zenoh link endpoints, how realtime runs are
+scheduled, and the faults the emulator injects (`[faults]`, all off by default). Units SI.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -83,6 +84,58 @@ class Realtime:
         doc="the garbage collector's young generations only between ticks, the set-up frozen, no full collection"))
 
 
+@dataclass(frozen=True)
+class PacketFaults:
+    """Faults of one direction of the link (`[faults.sensor]`: packets out, `[faults.command]`:
+    joint commands in), each packet drawn independently. A burst loses `burst_length` packets in
+    a row; a reordered packet goes out after the next one that is not lost (the receiver then
+    finds it older than what it has and drops it)."""
+
+    loss: float = field(default=0.0, metadata=check(ge=0.0, le=1.0, doc="probability a packet is lost"))
+    burst_rate: float = field(default=0.0, metadata=check(ge=0.0, le=1.0,
+                                                           doc="probability per packet that a burst of losses starts"))
+    burst_length: int = field(default=0, metadata=check(ge=0, le=10000, doc="packets a burst loses"))
+    duplicate: float = field(default=0.0, metadata=check(ge=0.0, le=1.0, doc="probability a packet arrives twice"))
+    reorder: float = field(default=0.0, metadata=check(ge=0.0, le=1.0,
+                                                        doc="probability a packet arrives after the next one"))
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss or (self.burst_rate and self.burst_length) or self.duplicate or self.reorder)
+
+    def validate(self) -> None:
+        if self.burst_rate > 0.0 and self.burst_length == 0:
+            raise ValueError("burst_rate > 0 needs burst_length >= 1")
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults the emulator injects (`stepmpc experiment faults` grades them), all off by
+    default; each kind draws from its own generator seeded from the run's seed. See sim/faults.py."""
+
+    sensor: PacketFaults = field(default_factory=PacketFaults)
+    command: PacketFaults = field(default_factory=PacketFaults)
+    latency_jitter_ticks: int = field(default=0, metadata=check(
+        ge=0, le=100, doc="a command acts latency_ticks + U{-J..J} ticks after it arrives (at least 0)"))
+    imu_gyro_bias: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=check(
+        ge=-10.0, le=10.0, unit="rad/s", doc="constant gyro bias, IMU frame, on top of its random walk"))
+    imu_accel_bias: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=check(
+        ge=-50.0, le=50.0, unit="m/s^2", doc="constant accelerometer bias, IMU frame"))
+    imu_noise_scale: float = field(default=1.0, metadata=check(
+        ge=0.0, le=100.0, doc="multiplies every [imu] white-noise std and bias walk"))
+    encoder_offset: dict[str, float] = field(default_factory=dict, metadata=check(
+        ge=-math.pi, le=math.pi, unit="rad", doc="joint name -> constant offset of its measured angle"))
+    torque_limit_scale: float = field(default=1.0, metadata=check(
+        gt=0.0, le=1.0, doc="the drivers' torque limits times this (derating)"))
+
+    @property
+    def active(self) -> bool:
+        """Whether any fault is on (off: the emulator runs exactly as without this table)."""
+        return (self.sensor.active or self.command.active or self.latency_jitter_ticks > 0
+                or any(self.imu_gyro_bias) or any(self.imu_accel_bias) or self.imu_noise_scale != 1.0
+                or any(self.encoder_offset.values()) or self.torque_limit_scale != 1.0)
+
+
 def _divides(slow: float, fast: float) -> bool:
     """Whether rate `fast` is an integer multiple (>= 1) of rate `slow`."""
     ratio = fast / slow
@@ -106,6 +159,7 @@ class HardwareConfig:
     contact: Contact
     link: Link
     realtime: Realtime
+    faults: Faults = field(default_factory=Faults)
 
     @property
     def physics_steps_per_tick(self) -> int:
