@@ -1,4 +1,5 @@
-"""Core subcommands: `stepmpc model`, `stepmpc config show` and `stepmpc config init`."""
+"""Core subcommands: `stepmpc model`, `stepmpc config show`, `stepmpc config init` and
+`stepmpc link certs`."""
 
 from __future__ import annotations
 
@@ -32,6 +33,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                               "(then --config DIR or STEPMPC_CONFIG=DIR)")
     init.add_argument("directory", metavar="DIR", help="a new or empty directory")
     init.set_defaults(func=run_config_init)
+
+    link = subparsers.add_parser("link", help="the Zenoh link's security")
+    link_sub = link.add_subparsers(dest="link_command", metavar="ACTION", required=True)
+    certs = link_sub.add_parser("certs", help="make a CA and the hardware's, runtime's and observer's certificates "
+                                              "in DIR (mutual TLS; then [link] certificates = \"DIR\")")
+    certs.add_argument("directory", metavar="DIR", help="where to write them (created)")
+    certs.add_argument("--hardware-host", action="append", default=None, metavar="NAME",
+                       help="a DNS name or IP address the runtime connects to the hardware by (repeatable; "
+                            "default localhost and 127.0.0.1)")
+    certs.add_argument("--days", type=int, default=365, help="validity in days (default 365)")
+    certs.set_defaults(func=run_link_certs)
+
+
+def run_link_certs(args) -> int:
+    from stepmpc.link_certs import DEFAULT_HOSTS, make_certificates
+
+    try:
+        written = make_certificates(args.directory, tuple(args.hardware_host or DEFAULT_HOSTS), args.days)
+    except (ValueError, OSError) as err:
+        print(f"stepmpc link certs: {err}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(path)
+    return 0
 
 
 def compare_engines(robot) -> dict:

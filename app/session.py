@@ -69,12 +69,12 @@ class _Progress:
     """A one-line progress display fed by the ground-truth key (tools only)."""
 
     def __init__(self, link, endpoint: str, duration: float, stream):
-        from stepmpc.link import keys, open_session, subscribe
+        from stepmpc.link import keys, observer_session, subscribe
         from stepmpc.messages import GroundTruth, decode
 
         self.duration, self.stream = duration, stream
         self.latest = None
-        self.session = open_session("peer", (), [endpoint])
+        self.session = observer_session(link, [endpoint])
         robot_id = link.robot_id
 
         def keep(data: bytes) -> None:
@@ -131,7 +131,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     from stepmpc.codegen.build import shared_library
     from stepmpc.config import OVERRIDES_ENV, active_overrides, load_config
     from stepmpc.config.scenario import load_scenario
-    from stepmpc.link import free_tcp_endpoint
+    from stepmpc.link import free_endpoint
     from stepmpc.session_log import read_log
 
     from .summary import summarize, write_summary
@@ -146,7 +146,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("emulator.npz", "runtime.npz", "summary.json"):
         (out / stale).unlink(missing_ok=True)
-    endpoint = free_tcp_endpoint()
+    endpoint = free_endpoint(config.hardware.link)  # tls/ when the link has certificates
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
                 "--listen", endpoint]
     sim_args += ["--gui"] * gui + ["--realtime"] * realtime + ["--oracle"] * oracle

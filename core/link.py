@@ -19,13 +19,23 @@ Key expressions (ROBOT is the robot id of [link]):
                                                          its seq: the hardware tick it holds from (0: at once)
     stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth, at the telemetry rate: tools, visualisation
                                                          only; a controller must never subscribe
+
+Networked robot: with [link] `certificates = "DIR"` (made by `stepmpc link certs DIR`,
+`stepmpc.link_certs`) every endpoint is `tls/HOST:PORT` and both ends present a certificate that
+the link's own authority signed (mutual TLS; Zenoh's `transport/link/tls`, no other protocol
+accepted): a peer without one cannot connect. The hardware side also runs Zenoh's access
+control (`hardware_access_control`), default deny: only the runtime's identity may put on the
+command and arm keys, the runtime and the observer (tools) may subscribe to what the hardware
+publishes, nothing else passes. Without `certificates` (the default) the link is plain tcp on
+loopback.
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 import zenoh
 
@@ -49,12 +59,65 @@ def keys(robot_id: int) -> Keys:
                 ground_truth=f"{prefix}/tools/ground_truth")
 
 
+def tls_settings(link, identity: str) -> dict[str, Any] | None:
+    """Zenoh's `transport/link/tls` settings for `identity` (a key of `link_certs.IDENTITIES`)
+    from [link] `certificates`: mutual TLS with that identity's certificate and key, trusting only
+    the link's authority. None when the link has no certificates (plain tcp)."""
+    if not link.certificates:
+        return None
+    from .config import ConfigError
+    from .link_certs import certificate_path, key_path
+
+    directory = Path(link.certificates)
+    ca, certificate, key = certificate_path(directory, "ca"), certificate_path(directory, identity), key_path(
+        directory, identity)
+    for path in (ca, certificate, key):
+        if not path.is_file():
+            raise ConfigError("hardware", "link.certificates",
+                              f"{path} is missing (make the link's certificates with `stepmpc link certs {directory}`)")
+    return {"root_ca_certificate": str(ca), "enable_mtls": True,
+            "listen_certificate": str(certificate), "listen_private_key": str(key),
+            "connect_certificate": str(certificate), "connect_private_key": str(key)}
+
+
+def hardware_access_control(robot_id: int) -> dict[str, Any]:
+    """Zenoh's `access_control` settings of the hardware side (with certificates): default deny;
+    the runtime's identity may put on the command and arm keys (and is told of their
+    subscribers); the runtime and the observer may subscribe to, and receive, what the hardware
+    publishes. Identities are the certificates' common names (`link_certs.IDENTITIES`)."""
+    from .link_certs import IDENTITIES
+
+    k = keys(robot_id)
+    commands = [k.command, k.arm]
+    published = [k.sensor, k.status, k.oracle, k.velocity, k.ground_truth]
+    rules = [
+        {"id": "command", "permission": "allow", "flows": ["ingress"], "messages": ["put"], "key_exprs": commands},
+        {"id": "command_subscribers", "permission": "allow", "flows": ["egress"], "messages": ["declare_subscriber"],
+         "key_exprs": commands},
+        {"id": "subscribe", "permission": "allow", "flows": ["ingress"], "messages": ["declare_subscriber"],
+         "key_exprs": published},
+        {"id": "receive", "permission": "allow", "flows": ["egress"], "messages": ["put"], "key_exprs": published},
+    ]
+    subjects = [{"id": identity, "cert_common_names": [IDENTITIES[identity]]} for identity in ("runtime", "observer")]
+    policies = [{"rules": ["command", "command_subscribers", "subscribe", "receive"], "subjects": ["runtime"]},
+                {"rules": ["subscribe", "receive"], "subjects": ["observer"]}]
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
 def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
-                   low_latency: bool = True) -> zenoh.Config:
+                   low_latency: bool = True, tls: dict[str, Any] | None = None,
+                   access_control: dict[str, Any] | None = None) -> zenoh.Config:
     """A Zenoh configuration with scouting off and explicit endpoints (e.g. "tcp/127.0.0.1:7447").
     `low_latency`: Zenoh's low-latency unicast transport (no batching, no QoS priorities; about
-    half the round trip on loopback, see `stepmpc bench link`); both ends of a link must agree."""
+    half the round trip on loopback, see `stepmpc bench link`); both ends of a link must agree.
+    `tls`: `tls_settings` (then only tls/ endpoints are accepted); `access_control`: Zenoh's
+    access-control settings (`hardware_access_control`)."""
     config = zenoh.Config()
+    if tls is not None:
+        config.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+        config.insert_json5("transport/link/tls", json.dumps(tls))
+    if access_control is not None:
+        config.insert_json5("access_control", json.dumps(access_control))
     if low_latency:
         config.insert_json5("transport/unicast/lowlatency", "true")
         config.insert_json5("transport/unicast/qos/enabled", "false")
@@ -67,9 +130,24 @@ def session_config(mode: str = "peer", listen: Sequence[str] = (), connect: Sequ
 
 
 def open_session(mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
-                 low_latency: bool = True) -> zenoh.Session:
+                 low_latency: bool = True, tls: dict[str, Any] | None = None,
+                 access_control: dict[str, Any] | None = None) -> zenoh.Session:
     """Open a Zenoh session (see `session_config`)."""
-    return zenoh.open(session_config(mode, listen, connect, low_latency))
+    if tls is not None:
+        _ignore_broken_pipes()
+    return zenoh.open(session_config(mode, listen, connect, low_latency, tls, access_control))
+
+
+def _ignore_broken_pipes() -> None:
+    """Zenoh's TLS link writes to a socket its peer may have closed, which raises SIGPIPE; the
+    `stepmpc` command restores SIGPIPE's default action (`stepmpc ... | head` ends quietly), which
+    would end this process there and then, its log unwritten. A TLS session's process ignores
+    it, as Python does by default: the write fails and Zenoh closes the link."""
+    import signal
+    import threading
+
+    if hasattr(signal, "SIGPIPE") and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
 
 
 def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequence[str] = ()) -> zenoh.Session:
@@ -78,12 +156,28 @@ def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequenc
     connects to `connect` (default [link] connect)."""
     if link.mode == "client":
         return open_session("client", (), list(connect) or link.connect, link.low_latency)
-    return open_session(link.mode, link.listen if listen is None else listen, connect, link.low_latency)
+    tls = tls_settings(link, "hardware")
+    return open_session(link.mode, link.listen if listen is None else listen, connect, link.low_latency, tls,
+                        None if tls is None else hardware_access_control(link.robot_id))
 
 
 def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
     """The runtime side's session from a [link] config: connects (override with `connect`)."""
-    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency)
+    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency,
+                        tls_settings(link, "runtime"))
+
+
+def observer_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
+    """A tool's session (progress display, viewer) from a [link] config: connects as the runtime
+    does, with the observer's identity (it may subscribe, not command)."""
+    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency,
+                        tls_settings(link, "observer"))
+
+
+def free_endpoint(link, host: str = "127.0.0.1") -> str:
+    """A free endpoint (`free_tcp_endpoint`) in the link's protocol: tls/ with certificates."""
+    endpoint = free_tcp_endpoint(host)
+    return "tls/" + endpoint.removeprefix("tcp/") if link.certificates else endpoint
 
 
 class Publisher:

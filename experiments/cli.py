@@ -1,5 +1,5 @@
 """Commands `stepmpc experiment push-comparison`, `stepmpc experiment push-sweep`,
-`stepmpc experiment wavefield` and `stepmpc report DIR...`."""
+`stepmpc experiment wavefield`, `stepmpc experiment faults` and `stepmpc report DIR...`."""
 
 from __future__ import annotations
 
@@ -138,6 +138,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     wavefield.add_argument("--seed", type=int, default=0, help="seed of the sessions (default 0)")
     wavefield.set_defaults(func=run_wavefield_command)
 
+    from .faults import FAULTS
+
+    faults = group.add_parser("faults", help="the walk and the paper's push under each fault (and model mismatch) "
+                                             "at graded levels")
+    faults.add_argument("--out", metavar="DIR", default="experiments-out/faults",
+                        help="output directory (default experiments-out/faults)")
+    faults.add_argument("--faults", type=_choices_list(tuple(FAULTS)), default=tuple(FAULTS), metavar="LIST",
+                        help=f"comma-separated, from {', '.join(FAULTS)} (default: all)")
+    faults.add_argument("--levels", type=_positive_int, default=3, metavar="N",
+                        help="each fault at its first N levels, mildest first (default 3: all)")
+    faults.add_argument("--seeds", type=_int_list, default=(0,), metavar="LIST", help="comma-separated (default 0)")
+    faults.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
+    faults.add_argument("--processes", type=int, default=None, metavar="N",
+                        help="sessions in parallel (default: one per core)")
+    faults.add_argument("--quiet", action="store_true", help="no progress display")
+    faults.set_defaults(func=run_faults_command)
+
     report = subparsers.add_parser("report", help="gather experiment directories into one Markdown report")
     report.add_argument("dirs", nargs="+", metavar="DIR", help="experiment output directories")
     report.add_argument("--out", metavar="FILE", default=None, help="report file (default: REPORT.md in the "
@@ -189,6 +206,16 @@ def run_wavefield_command(args) -> int:
                             progress=None if args.quiet else sys.stderr)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0 if not any("error" in case for case in figures["cases"]) else 1
+
+
+def run_faults_command(args) -> int:
+    from .faults import run_faults
+
+    _check_processes(args)
+    figures = run_faults(args.out, args.faults, args.levels, args.seeds, args.controller, args.processes,
+                         args.config, progress=None if args.quiet else sys.stderr)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    return 0 if not any(case["errors"] for case in figures["cases"]) else 1
 
 
 def run_report_command(args) -> int:

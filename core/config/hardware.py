@@ -51,7 +51,8 @@ class Contact:
 
 @dataclass(frozen=True)
 class Link:
-    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints).
+    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints);
+    with `certificates`, mutual TLS and access control (tls/ endpoints, peer mode).
     Peer mode: the hardware side listens on `listen`, the runtime connects to `connect`. Client
     mode (through `stepmpc router`): both sides connect to `connect`; `listen` is unused."""
 
@@ -60,11 +61,20 @@ class Link:
     connect: tuple[str, ...]
     robot_id: int = field(metadata=check(ge=0, le=65535))
     low_latency: bool = True  # Zenoh's low-latency unicast transport (no batching, no QoS); both ends must agree
+    # Mutual TLS and access control (stepmpc.link): the directory `stepmpc link certs DIR` made; "": plain tcp.
+    certificates: str = ""
 
     def validate(self) -> None:
         for endpoint in self.listen + self.connect:
             if "/" not in endpoint:
                 raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT")
+            if self.certificates and not endpoint.startswith("tls/"):
+                raise ValueError(f"with certificates every endpoint must be tls/HOST:PORT (got {endpoint!r})")
+            if not self.certificates and endpoint.startswith("tls/"):
+                raise ValueError(f"endpoint {endpoint!r} needs certificates = DIR (`stepmpc link certs DIR` makes them)")
+        if self.certificates and self.mode != "peer":
+            raise ValueError("certificates (TLS with access control) need mode = \"peer\": the hardware side "
+                             "enforces who may command, a router would not")
         if not self.connect:
             raise ValueError("connect must name at least one endpoint (the runtime connects there)")
         if self.mode == "peer" and not self.listen:
