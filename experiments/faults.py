@@ -168,7 +168,7 @@ def _mean(values: list) -> float | None:
 
 TABLE_HEADERS = ["fault", "level", "walk survived", "walk forward [m/s]", "vs command", "walk deadline misses",
                  "walk refusals", "walk watchdog trips", "push survived", "push steps to rest",
-                 "push deadline misses", "push refusals", "walk within 10 %, push survived"]
+                 "push deadline misses", "push refusals", "walk within 10 %, push survived", "injected in the walk"]
 
 
 def _cases(faults: tuple[str, ...], levels: int) -> list[tuple[str, int]]:
@@ -233,17 +233,31 @@ def _case_figures(fault: str, level: int, params: dict, walks: list[dict], pushe
         "push_steps_to_rest": _mean([r.get("steps_to_rest") for r in ok_pushes]),
         "push_deadline_misses": _mean([r["deadline_misses"] for r in ok_pushes]),
         "push_refusals": _mean([r["refusals"] for r in ok_pushes]),
+        "walk_faults": {kind: _mean([r["faults"].get(kind) for r in ok_walks])
+                        for kind in sorted({kind for r in ok_walks for kind in r["faults"]})},
         "goal_met": goal, "errors": errors,
     }
 
 
+def _count(value: float | None) -> str | None:
+    """A per-session count (a mean over seeds) as a table cell."""
+    return None if value is None else f"{value:.0f}" if float(value).is_integer() else f"{value:.1f}"
+
+
+def _injected(faults: dict[str, float | None]) -> str:
+    """What the faults did in the walk, e.g. 'sensor lost 521, command lost 498' ('-': nothing)."""
+    done = [f"{kind.replace('_', ' ')} {_count(n)}" for kind, n in faults.items() if n]
+    return ", ".join(done) or "-"
+
+
 def _table_row(case: dict) -> list:
-    error = case["walk_tracking_error"]
-    return [case["fault"], case["level_label"], case["walk_survived"], case["walk_forward_mps"],
-            None if error is None else f"{error * 100:+.1f} %", case["walk_deadline_misses"], case["walk_refusals"],
-            case["walk_watchdog_trips"], case["push_survived"], case["push_steps_to_rest"],
-            case["push_deadline_misses"], case["push_refusals"],
-            ("met" if case["goal_met"] else "missed") + (f" (error: {case['errors'][0]})" if case["errors"] else "")]
+    error, forward = case["walk_tracking_error"], case["walk_forward_mps"]
+    return [case["fault"], case["level_label"], case["walk_survived"], None if forward is None else f"{forward:.3f}",
+            None if error is None else f"{error * 100:+.1f} %", _count(case["walk_deadline_misses"]),
+            _count(case["walk_refusals"]), _count(case["walk_watchdog_trips"]), case["push_survived"],
+            _count(case["push_steps_to_rest"]), _count(case["push_deadline_misses"]), _count(case["push_refusals"]),
+            ("met" if case["goal_met"] else "missed") + (f" (error: {case['errors'][0]})" if case["errors"] else ""),
+            _injected(case["walk_faults"])]
 
 
 def faults_figure(cases: list[dict], path: Path) -> Path:
