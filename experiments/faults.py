@@ -260,24 +260,33 @@ def _table_row(case: dict) -> list:
             _injected(case["walk_faults"])]
 
 
+FIGURE_COLUMNS = 4  # faults side by side; more wrap to a further block of rows
+
+
 def faults_figure(cases: list[dict], path: Path) -> Path:
-    """One column per fault (the no-fault case as its level 0): the walk's forward velocity
-    against the command's +-10 % band, survival of the walk and the push, deadline misses and
-    refusals per session."""
+    """One column per fault (the no-fault case as its level 0), FIGURE_COLUMNS to a block of
+    three rows: the walk's forward velocity against the command's +-10 % band, survival of the
+    walk and the push, deadline misses and refusals per session."""
     from stepmpc.app.plots import _pyplot
 
     plt = _pyplot()
     baseline = next(c for c in cases if c["fault"] == NO_FAULT)
     faults = list(dict.fromkeys(c["fault"] for c in cases if c["fault"] != NO_FAULT)) or [NO_FAULT]
-    fig, axes = plt.subplots(3, len(faults), figsize=(2.6 * len(faults) + 0.8, 7.0), squeeze=False,
-                             sharey="row")
-    for column, fault in enumerate(faults):
+    columns = min(FIGURE_COLUMNS, len(faults))
+    blocks = -(-len(faults) // columns)
+    fig, axes = plt.subplots(3 * blocks, columns, figsize=(3.0 * columns + 0.8, 6.2 * blocks), squeeze=False)
+    for index, fault in enumerate(faults):
+        block, column = divmod(index, columns)
         series = [baseline] + [c for c in cases if c["fault"] == fault and fault != NO_FAULT]
         x = np.arange(len(series))
         labels = ["none"] + [c["level_label"] for c in series[1:]]
-        ax_v, ax_s, ax_m = axes[:, column]
+        ax_v, ax_s, ax_m = axes[3 * block:3 * block + 3, column]
         forward = [np.nan if c["walk_forward_mps"] is None else c["walk_forward_mps"] for c in series]
-        ax_v.axhspan(0.5 * (1 - TRACKING_TOLERANCE), 0.5 * (1 + TRACKING_TOLERANCE), color="0.9")
+        commanded = next((c["walk_forward_mps"] / (1 + c["walk_tracking_error"]) for c in series
+                          if c["walk_forward_mps"] is not None and c["walk_tracking_error"] is not None), None)
+        if commanded is not None:
+            ax_v.axhspan(commanded * (1 - TRACKING_TOLERANCE), commanded * (1 + TRACKING_TOLERANCE), color="0.9")
+            ax_v.set_ylim(commanded * (1 - 2 * TRACKING_TOLERANCE), commanded * (1 + 2 * TRACKING_TOLERANCE))
         ax_v.plot(x, forward, "o-", color="tab:blue")
         ax_v.set_title(fault, fontsize=9)
         for key, marker, colour, name in (("walk_survived", "o", "tab:blue", "walk"),
@@ -290,16 +299,22 @@ def faults_figure(cases: list[dict], path: Path) -> Path:
                                  ("push_refusals", "s:", "push refusals")):
             ax_m.plot(x, [np.nan if c[key] is None else c[key] + 1 for c in series], style, label=name, ms=4)
         ax_m.set_yscale("log")
+        ax_m.set_ylim(0.5, 2e4)
+        ax_s.set_ylim(-0.1, 1.1)
         for ax in (ax_v, ax_s, ax_m):
             ax.set_xticks(x, labels, fontsize=7, rotation=30)
-    axes[0][0].set_ylabel("walk: mean forward\nvelocity [m/s] (band: +-10 %)", fontsize=8)
-    axes[1][0].set_ylabel("survived (fraction of seeds)", fontsize=8)
-    axes[1][0].set_ylim(-0.1, 1.1)
-    axes[2][0].set_ylabel("per session, + 1", fontsize=8)
-    axes[1][-1].legend(fontsize=7)
-    axes[2][-1].legend(fontsize=6)
+        if column == 0:
+            ax_v.set_ylabel("walk: mean forward\nvelocity [m/s] (band: +-10 %)", fontsize=8)
+            ax_s.set_ylabel("survived\n(fraction of seeds)", fontsize=8)
+            ax_m.set_ylabel("count per session + 1", fontsize=8)
+    for index in range(len(faults), columns * blocks):  # the last block's empty columns
+        block, column = divmod(index, columns)
+        for ax in axes[3 * block:3 * block + 3, column]:
+            ax.set_visible(False)
+    axes[1][0].legend(fontsize=7)
+    axes[2][0].legend(fontsize=6)
     fig.suptitle("LMPC under injected faults and model mismatch, per level (lockstep)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.985))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
