@@ -203,7 +203,7 @@ def run_faults(out_dir: Path, faults: tuple[str, ...] = tuple(FAULTS), levels: i
         figures["cases"].append(case)
         rows.append(_table_row(case))
     (out_dir / "table.md").write_text(markdown_table(TABLE_HEADERS, rows))
-    figures["figure"] = faults_figure(figures["cases"], out_dir / "faults.png").name
+    figures["figures"] = [faults_figure(figures["cases"], out_dir / "faults.png").name]  # as `stepmpc report` reads them
     settings = {"faults": list(faults), "levels": levels, "seeds": list(seeds), "controller": controller,
                 "overrides": overrides, "tracking_tolerance": TRACKING_TOLERANCE}
     write_manifest(out_dir, "faults", settings, figures, command)
