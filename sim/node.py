@@ -41,6 +41,7 @@ import threading
 import time
 from dataclasses import asdict, dataclass, field
 
+from stepmpc.config import to_plain
 from stepmpc.link import Publisher, hardware_session, keys, subscribe, subscribe_queued, take
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
                               MessageError, decode)
@@ -87,7 +88,8 @@ class EmulatorNode:
             "timing": "lockstep" if lockstep else "realtime", "state_source": "oracle" if oracle else "sensors",
             "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
             "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,
-            "rotor_inertia": emulator.hw.rotor_inertia})
+            "rotor_inertia": emulator.hw.rotor_inertia,
+            **({"faults": to_plain(emulator.hw.faults)} if emulator.hw.faults.active else {})})
         self.session = hardware_session(link, listen, connect)
         self.pub = {name: Publisher(self.session, getattr(self.keys, name), self.robot_id)
                     for name in ("sensor", "status", "oracle", "velocity", "ground_truth")}
