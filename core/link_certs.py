@@ -64,7 +64,7 @@ def make_certificates(directory: str | Path, hardware_hosts=DEFAULT_HOSTS, days:
     """Write the authority and the three identities' certificates and keys into `directory`
     (created; existing files are replaced); returns the paths written."""
     from cryptography import x509
-    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
@@ -91,8 +91,6 @@ def make_certificates(directory: str | Path, hardware_hosts=DEFAULT_HOSTS, days:
           .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()), critical=False)
           .sign(ca_key, hashes.SHA256()))
     written = [certificate_path(directory, "ca")]
-    from cryptography.hazmat.primitives import serialization
-
     written[0].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
     for identity, common_name in IDENTITIES.items():
         key = ec.generate_private_key(ec.SECP256R1())

@@ -61,7 +61,8 @@ class Link:
     connect: tuple[str, ...]
     robot_id: int = field(metadata=check(ge=0, le=65535))
     low_latency: bool = True  # Zenoh's low-latency unicast transport (no batching, no QoS); both ends must agree
-    # Mutual TLS and access control (stepmpc.link): the directory `stepmpc link certs DIR` made; "": plain tcp.
+    # Mutual TLS and access control (stepmpc.link): the directory `stepmpc link certs DIR` made (absolute,
+    # or relative to where the processes run); "": plain tcp.
     certificates: str = ""
 
     def validate(self) -> None:
