@@ -20,6 +20,12 @@ whether the session stopped it (`stopped_by_session`: "SIGINT", "SIGKILL" after 
 null), and its `last_words` (the last line of its standard error); `first_to_end` which one
 ended first. The command exits non-zero when the robot did not survive or a process failed
 (`process_failed`: a non-zero exit code, or a signal the session did not send).
+
+Model mismatch: `--sim-set SECTION.KEY=VALUE` (as `stepmpc --set`, repeatable) changes the
+configuration of the emulator only, on top of any `--set`: the robot it emulates (torso mass,
+link inertias, friction: `robot.link[0].mass=9.37`, `hardware.contact.lateral_friction=0.6`) or
+its faults (`hardware.faults.sensor.loss=0.05`), while the runtime keeps the nominal model. The
+summary's `sim_overrides` lists them.
 """
 
 from __future__ import annotations
@@ -62,6 +68,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--out", metavar="DIR", default=None, help="output directory (default: sessions/SCENARIO-CONTROLLER-sSEED)")
     session.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     session.add_argument("--quiet", action="store_true", help="no progress display")
+    session.add_argument("--sim-set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="sim_overrides",
+                         help="override a configuration value of the emulator only (model mismatch, faults; "
+                              "TOML syntax, repeatable), e.g. --sim-set robot.link[0].mass=9.37")
     session.set_defaults(func=run_session_command)
 
 
@@ -76,12 +85,12 @@ class _Progress:
     """A one-line progress display fed by the ground-truth key (tools only)."""
 
     def __init__(self, link, endpoint: str, duration: float, stream):
-        from stepmpc.link import keys, open_session, subscribe
+        from stepmpc.link import keys, observer_session, subscribe
         from stepmpc.messages import GroundTruth, decode
 
         self.duration, self.stream = duration, stream
         self.latest = None
-        self.session = open_session("peer", (), [endpoint])
+        self.session = observer_session(link, [endpoint])
         robot_id = link.robot_id
 
         def keep(data: bytes) -> None:
@@ -151,17 +160,21 @@ def _sim_outcome(sim_output: Path) -> dict:
 
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
-                config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
-    """Run one session (see module docstring) and return its summary."""
+                config_dir: str | None = None, plots: bool = True, progress=sys.stderr,
+                sim_overrides: list[str] = ()) -> dict:
+    """Run one session (see module docstring) and return its summary. `sim_overrides`:
+    `SECTION.KEY=VALUE` for the emulator only (model mismatch, faults)."""
     from stepmpc.codegen.build import shared_library
-    from stepmpc.config import load_config
+    from stepmpc.config import OVERRIDES_ENV, active_overrides, load_config
     from stepmpc.config.scenario import load_scenario
-    from stepmpc.link import free_tcp_endpoint
+    from stepmpc.link import free_endpoint
     from stepmpc.session_log import read_log
 
     from .summary import summarize, write_summary
 
     config = load_config(config_dir)
+    sim_overrides = active_overrides() + list(sim_overrides)
+    load_config(config_dir, sim_overrides)  # refuse a bad --sim-set before starting anything
     loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
     check_seed(seed)
     if duration is not None and not duration > 0:
@@ -170,7 +183,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("emulator.npz", "runtime.npz", "summary.json", "sim.err", "runtime.err"):
         (out / stale).unlink(missing_ok=True)
-    endpoint = free_tcp_endpoint()
+    endpoint = free_endpoint(config.hardware.link)  # tls/ when the link has certificates
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
                 "--listen", endpoint]
     sim_args += ["--gui"] * gui + ["--realtime"] * realtime + ["--oracle"] * oracle
@@ -197,7 +210,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     interrupted = False
     with (open(out / "sim.out", "w") as sim_out, open(out / "sim.err", "w") as sim_err,
           open(out / "runtime.out", "w") as runtime_out, open(out / "runtime.err", "w") as runtime_err):
-        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=sim_err)
+        sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=sim_err,
+                               env={**os.environ, OVERRIDES_ENV: json.dumps(sim_overrides)})
         runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out, stderr=runtime_err)
         watcher = None
         try:
@@ -241,6 +255,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary.update(ended)
+    if sim_overrides != active_overrides():
+        summary["sim_overrides"] = sim_overrides[len(active_overrides()):]
     if realtime:  # what each process got of [hardware.realtime] (a refused priority runs unprivileged)
         runtime_meta = json.loads(str(runtime_log["meta"])) if runtime_log is not None else {}
         summary["scheduling"] = {"emulator": sim_outcome.get("scheduling"), "runtime": runtime_meta.get("scheduling")}
@@ -258,7 +274,7 @@ def run_session_command(args) -> int:
     try:
         summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
                               args.duration, args.oracle, args.config, plots=not args.no_plots,
-                              progress=None if args.quiet else sys.stderr)
+                              progress=None if args.quiet else sys.stderr, sim_overrides=args.sim_overrides)
     except SessionError as err:
         print(f"stepmpc session: {err}", file=sys.stderr)
         return 1

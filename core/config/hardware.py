@@ -1,12 +1,13 @@
 """The robot's hardware as the emulator reproduces it (`config/hardware.toml`).
 
 Physics and hardware-tick rates, command latency, sensor noise, the drivers' watchdog and
-damping mode, the rotor-inertia treatment, the Zenoh link endpoints and how realtime runs are
-scheduled. Units SI.
+damping mode, the rotor-inertia treatment, the Zenoh link endpoints, how realtime runs are
+scheduled, and the faults the emulator injects (`[faults]`, all off by default). Units SI.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -50,7 +51,8 @@ class Contact:
 
 @dataclass(frozen=True)
 class Link:
-    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints).
+    """Zenoh endpoints. Default: a loopback-only peer (no scouting, explicit tcp endpoints);
+    with `certificates`, mutual TLS and access control (tls/ endpoints, peer mode).
     Peer mode: the hardware side listens on `listen`, the runtime connects to `connect`. Client
     mode (through `stepmpc router`): both sides connect to `connect`; `listen` is unused."""
 
@@ -59,11 +61,21 @@ class Link:
     connect: tuple[str, ...]
     robot_id: int = field(metadata=check(ge=0, le=65535))
     low_latency: bool = True  # Zenoh's low-latency unicast transport (no batching, no QoS); both ends must agree
+    # Mutual TLS and access control (stepmpc.link): the directory `stepmpc link certs DIR` made (absolute,
+    # or relative to where the processes run); "": plain tcp.
+    certificates: str = ""
 
     def validate(self) -> None:
         for endpoint in self.listen + self.connect:
             if "/" not in endpoint:
                 raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT")
+            if self.certificates and not endpoint.startswith("tls/"):
+                raise ValueError(f"with certificates every endpoint must be tls/HOST:PORT (got {endpoint!r})")
+            if not self.certificates and endpoint.startswith("tls/"):
+                raise ValueError(f"endpoint {endpoint!r} needs certificates = DIR (`stepmpc link certs DIR` makes them)")
+        if self.certificates and self.mode != "peer":
+            raise ValueError("certificates (TLS with access control) need mode = \"peer\": the hardware side "
+                             "enforces who may command, a router would not")
         if not self.connect:
             raise ValueError("connect must name at least one endpoint (the runtime connects there)")
         if self.mode == "peer" and not self.listen:
@@ -81,6 +93,58 @@ class Realtime:
                                                   doc="the interpreter's GIL switch interval (Python's own: 0.005)"))
     collect_between_ticks: bool = field(metadata=check(
         doc="the garbage collector's young generations only between ticks, the set-up frozen, no full collection"))
+
+
+@dataclass(frozen=True)
+class PacketFaults:
+    """Faults of one direction of the link (`[faults.sensor]`: packets out, `[faults.command]`:
+    joint commands in), each packet drawn independently. A burst loses `burst_length` packets in
+    a row; a reordered packet goes out after the next one that is not lost (the receiver then
+    finds it older than what it has and drops it)."""
+
+    loss: float = field(default=0.0, metadata=check(ge=0.0, le=1.0, doc="probability a packet is lost"))
+    burst_rate: float = field(default=0.0, metadata=check(ge=0.0, le=1.0,
+                                                           doc="probability per packet that a burst of losses starts"))
+    burst_length: int = field(default=0, metadata=check(ge=0, le=10000, doc="packets a burst loses"))
+    duplicate: float = field(default=0.0, metadata=check(ge=0.0, le=1.0, doc="probability a packet arrives twice"))
+    reorder: float = field(default=0.0, metadata=check(ge=0.0, le=1.0,
+                                                        doc="probability a packet arrives after the next one"))
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss or (self.burst_rate and self.burst_length) or self.duplicate or self.reorder)
+
+    def validate(self) -> None:
+        if self.burst_rate > 0.0 and self.burst_length == 0:
+            raise ValueError("burst_rate > 0 needs burst_length >= 1")
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults the emulator injects (`stepmpc experiment faults` grades them), all off by
+    default; each kind draws from its own generator seeded from the run's seed. See sim/faults.py."""
+
+    sensor: PacketFaults = field(default_factory=PacketFaults)
+    command: PacketFaults = field(default_factory=PacketFaults)
+    latency_jitter_ticks: int = field(default=0, metadata=check(
+        ge=0, le=100, doc="a command acts latency_ticks + U{-J..J} ticks after it arrives (at least 0)"))
+    imu_gyro_bias: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=check(
+        ge=-10.0, le=10.0, unit="rad/s", doc="constant gyro bias, IMU frame, on top of its random walk"))
+    imu_accel_bias: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=check(
+        ge=-50.0, le=50.0, unit="m/s^2", doc="constant accelerometer bias, IMU frame"))
+    imu_noise_scale: float = field(default=1.0, metadata=check(
+        ge=0.0, le=100.0, doc="multiplies every [imu] white-noise std and bias walk"))
+    encoder_offset: dict[str, float] = field(default_factory=dict, metadata=check(
+        ge=-math.pi, le=math.pi, unit="rad", doc="joint name -> constant offset of its measured angle"))
+    torque_limit_scale: float = field(default=1.0, metadata=check(
+        gt=0.0, le=1.0, doc="the drivers' torque limits times this (derating)"))
+
+    @property
+    def active(self) -> bool:
+        """Whether any fault is on (off: the emulator runs exactly as without this table)."""
+        return (self.sensor.active or self.command.active or self.latency_jitter_ticks > 0
+                or any(self.imu_gyro_bias) or any(self.imu_accel_bias) or self.imu_noise_scale != 1.0
+                or any(self.encoder_offset.values()) or self.torque_limit_scale != 1.0)
 
 
 def _divides(slow: float, fast: float) -> bool:
@@ -108,6 +172,7 @@ class HardwareConfig:
     contact: Contact
     link: Link
     realtime: Realtime
+    faults: Faults = field(default_factory=Faults)
 
     @property
     def physics_steps_per_tick(self) -> int:
