@@ -281,15 +281,20 @@ class EmulatorNode:
         em = self.emulator
         tick = self._published_seq if tick is None else tick
         awaited = self._awaited.seq if self._awaited is not None else None
-        self._answer_in = self._answer_in or any(command.seq == awaited for command in commands)
-        fresh = False
-        for command in em.link_faults.commands(commands):
+        through = em.link_faults.commands(commands)
+        fresh = answered = False
+        for command in through:
             reason = em.receive(command, tick)
             if reason is None:
                 self.recorder.record("command", command, arrival_tick=tick)
                 fresh = fresh or command.seq >= tick
+                answered = answered or command.seq == awaited
             else:
                 self.recorder.fault(em.seq, reason, f"command {command.seq} arriving at tick {tick} refused")
+        # The answer is in when the drivers took it, or when the link's faults lost it (it will not
+        # come again); a refused one (a forged command naming the packet) is not the answer.
+        lost = any(c.seq == awaited for c in commands) and not any(c.seq == awaited for c in through)
+        self._answer_in = self._answer_in or answered or lost
         return fresh
 
     def run(self, duration: float | None = None) -> dict:
