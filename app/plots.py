@@ -1,6 +1,6 @@
 """Session plots in the spirit of the paper's Fig. 2 and Fig. 3, from a session directory.
 
-`session_plots(out_dir, config)` reads `emulator.npz` (and `runtime.npz` if present) and writes:
+`session_plots(out_dir, config)` reads the session's `session.mcap` and writes:
 
     path.png      (Fig. 2a) CoM path in x-y with the footsteps: the sole segment heel-to-toe of
                   each foot at touchdown
@@ -250,17 +250,14 @@ def _recovery_figure(plt, log, truth: dict[str, np.ndarray], runtime: dict | Non
 
 def session_plots(out_dir: Path, config) -> list[Path]:
     """Write the plots of a session directory; returns their paths."""
-    from stepmpc.session_log import read_log
+    from .session_mcap import read_session
 
     plt = _pyplot()
     out_dir = Path(out_dir)
-    log = read_log(out_dir / "emulator.npz")
+    session = read_session(out_dir)
+    log, runtime = session.emulator, session.runtime
     truth = log["truth"]
     time = truth["hw_time"]
-    runtime = None
-    if (out_dir / "runtime.npz").exists():
-        with np.load(out_dir / "runtime.npz", allow_pickle=False) as data:
-            runtime = {name: data[name] for name in data.files}
     outcome = log.meta.get("outcome", {})
     pushes = push_events(log["event"])
     steps = footsteps(truth, config)

@@ -7,8 +7,11 @@ either process dies, or on Ctrl-C. On two or more CPUs the emulator and the runt
 CPU of their own (`--cpu`); with `--realtime` both also run as realtime processes
 (`stepmpc.realtime`, `[hardware.realtime]`). It then writes into the output directory:
 
-    emulator.npz   the emulator's session log (stepmpc.session_log)
-    runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
+    session.mcap   the session log: the link's messages, the runtime's channels and the viewers'
+                   (stepmpc.app.session_mcap), written from the two logs below; the summary and
+                   the plots read it
+    emulator.npz   the emulator's own log (stepmpc.session_log)
+    runtime.npz    the runtime's own log (estimate and compute times; stepmpc.runtime.node)
     summary.json   the figures of stepmpc.app.summary
     *.png          plots (stepmpc.app.plots)
     sim.out, runtime.out   each process's own output
@@ -123,6 +126,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     from stepmpc.link import free_tcp_endpoint
     from stepmpc.session_log import read_log
 
+    from .session_mcap import SESSION_LOG, read_session, write_session_mcap
     from .summary import summarize, write_summary
 
     config = load_config(config_dir)
@@ -131,7 +135,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         raise ValueError(f"--duration must be > 0 s (got {duration})")
     out = Path(out_dir or Path("sessions") / f"{loaded.name}-{controller}-s{seed}")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("emulator.npz", "runtime.npz", "summary.json"):
+    for stale in ("emulator.npz", "runtime.npz", "summary.json", SESSION_LOG):
         (out / stale).unlink(missing_ok=True)
     endpoint = free_tcp_endpoint()
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
@@ -182,11 +186,13 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     wall = time.perf_counter() - start
     if not (out / "emulator.npz").exists():
         raise RuntimeError(f"the emulator left no log (exit code {sim.returncode}); see {out / 'sim.out'}")
-    emulator_log = read_log(out / "emulator.npz")
     runtime_log = None
     if (out / "runtime.npz").exists():
         with np.load(out / "runtime.npz", allow_pickle=False) as data:
             runtime_log = {name: data[name] for name in data.files}
+    write_session_mcap(out / SESSION_LOG, read_log(out / "emulator.npz"), runtime_log, config)
+    session_log = read_session(out / SESSION_LOG)
+    emulator_log, runtime_log = session_log.emulator, session_log.runtime
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary["exit_codes"] = {"sim": sim.returncode, "runtime": runtime.returncode}

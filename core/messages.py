@@ -194,6 +194,11 @@ _DTYPES = {cls: _payload_dtype(cls) for cls in KINDS}
 _BY_NUMBER = {number: cls for cls, number in KINDS.items()}
 
 
+def payload_dtype(cls: type) -> np.dtype:
+    """The payload layout of message class `cls` on the wire (after the header)."""
+    return _DTYPES[cls]
+
+
 def wire_size(cls: type) -> int:
     """Bytes on the wire for one message of class `cls`."""
     return HEADER.size + _DTYPES[cls].itemsize

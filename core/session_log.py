@@ -11,7 +11,10 @@ seed give byte-identical files. Members:
     truth/FIELD          one row per tick: stepmpc.messages.GroundTruth
     oracle/FIELD         one row per tick in oracle mode: stepmpc.messages.OracleState
     status/FIELD         one row per tick: stepmpc.messages.EmulatorStatus
-    velocity/FIELD       one row per tick: the VelocityCommand published
+    velocity/FIELD       one row per tick: the VelocityCommand in force
+    truth/published, status/published, velocity/published
+                         whether that tick's message went out on the link (telemetry rate, changes)
+    arm/FIELD            one row per ArmRequest received, plus arm/arrival_tick
     event/tick, event/time, event/text     arming, watchdog trips, pushes, the fall, the end
     fault/tick, fault/reason, fault/detail rejected packets (reason: see messages.MessageError)
 

@@ -1,10 +1,10 @@
 """A short GIF of a session, rendered headless from its ground truth (in the spirit of Ding et al.
 2022, Fig. 1 and the video).
 
-The session's ground truth (emulator.npz: truth/base_position, base_quat_xyzw, joint_position) is
+The session's ground truth (session.mcap: truth/base_position, base_quat_xyzw, joint_position) is
 replayed into a PyBullet DIRECT client holding the same URDF and the scenario's terrain, and
 rendered with PyBullet's software renderer (TinyRenderer: no display, no GPU). Markers, visual
-only (no collision, no mass): a green ball at the planned step of the swing foot (runtime.npz
+only (no collision, no mass): a green ball at the planned step of the swing foot (the runtime's
 estimate/step_target), a red ball at each touchdown's sole, appearing when the foot lands, and an
 orange rod along the push force while it acts. The camera follows the base from the front-left.
 Frames are written as a GIF with Pillow at a modest size and frame rate, so a few seconds of
@@ -74,7 +74,7 @@ def render_clip(session_dir: Path, config, out_path: Path | None = None, terrain
 
     from stepmpc.app.plots import footsteps
     from stepmpc.sim.body import PybulletBody
-    from stepmpc.session_log import read_log
+    from stepmpc.app.session_mcap import read_session
     from stepmpc.sim.terrain import load_terrain
 
     from .metrics import sole_midpoints
@@ -82,14 +82,12 @@ def render_clip(session_dir: Path, config, out_path: Path | None = None, terrain
     session_dir = Path(session_dir)
     out_path = Path(out_path or session_dir / "clip.gif")
     start = time.perf_counter()
-    log = read_log(session_dir / "emulator.npz")
-    truth = log["truth"]
+    session = read_session(session_dir)
+    truth = session.emulator["truth"]
     hw_time = truth["hw_time"]
     planned_time = planned = None
-    if (session_dir / "runtime.npz").exists():
-        with np.load(session_dir / "runtime.npz", allow_pickle=False) as data:
-            if "estimate/step_target" in data.files:
-                planned_time, planned = data["estimate/hw_time"], data["estimate/step_target"]
+    if session.runtime is not None and "estimate/step_target" in session.runtime:
+        planned_time, planned = session.runtime["estimate/hw_time"], session.runtime["estimate/step_target"]
     steps = footsteps(truth, config)
     soles = sole_midpoints(steps)
     client = pybullet.connect(pybullet.DIRECT)

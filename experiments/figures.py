@@ -26,15 +26,19 @@ COLOURS = {"lmpc": "tab:blue", "cp-unbounded": "tab:orange", "cp-bounded": "tab:
 
 def _load(session_dir: Path):
     """(emulator log or None, runtime log dict or None) of a session directory."""
-    from stepmpc.session_log import read_log
+    from stepmpc.app.session_mcap import SESSION_LOG, read_session
 
     session_dir = Path(session_dir)
-    log = read_log(session_dir / "emulator.npz") if (session_dir / "emulator.npz").exists() else None
+    if (session_dir / SESSION_LOG).exists():
+        session = read_session(session_dir)
+        return session.emulator, session.runtime
+    # No session log (the emulator left none: a session stopped after the runtime disarmed): the
+    # runtime's own log, if it wrote one.
     runtime = None
     if (session_dir / "runtime.npz").exists():
         with np.load(session_dir / "runtime.npz", allow_pickle=False) as data:
             runtime = {name: data[name] for name in data.files}
-    return log, runtime
+    return None, runtime
 
 
 def _mark_end(ax, time: np.ndarray, values: np.ndarray, colour) -> None:

@@ -1,4 +1,4 @@
-"""Push-recovery figures of one session directory (emulator.npz, runtime.npz, summary.json).
+"""Push-recovery figures of one session directory (session.mcap, summary.json).
 
 All from the ground truth except the planned step (the runtime's log). Units SI: distances in m,
 times in s, angles in degrees (`_deg`); world frame x forward, y left, z up.
@@ -65,11 +65,12 @@ def step_lengths(truth: dict[str, np.ndarray], steps: list[dict], model: RobotMo
 
 def session_metrics(session_dir: Path, config) -> dict:
     """The figures of the module docstring for one session directory."""
-    from stepmpc.session_log import read_log
+    from stepmpc.app.session_mcap import read_session
 
     session_dir = Path(session_dir)
     summary = json.loads((session_dir / "summary.json").read_text())
-    log = read_log(session_dir / "emulator.npz")
+    session = read_session(session_dir)
+    log = session.emulator
     truth = log["truth"]
     time = truth["hw_time"]
     model = RobotModel(config.robot)
@@ -109,14 +110,12 @@ def session_metrics(session_dir: Path, config) -> dict:
         "lmpc_failures": summary.get("lmpc_failures"),
         "realtime_factor": summary.get("realtime_factor"),
     }
-    runtime_path = session_dir / "runtime.npz"
-    if runtime_path.exists():
-        with np.load(runtime_path, allow_pickle=False) as data:
-            if "estimate/step_target" in data.files:
-                window = data["estimate/hw_time"] >= push_start
-                planned = data["estimate/step_target"][window, :2] - data["estimate/com_position"][window, :2]
-                norms = np.linalg.norm(planned, axis=1)
-                norms = norms[np.isfinite(norms)]
-                metrics["max_planned_step_m"] = float(norms.max()) if norms.size else None
-                metrics["max_gait_frequency_scale"] = float(np.max(data["estimate/gait_frequency_scale"]))
+    data = session.runtime
+    if data is not None and "estimate/step_target" in data:
+        window = data["estimate/hw_time"] >= push_start
+        planned = data["estimate/step_target"][window, :2] - data["estimate/com_position"][window, :2]
+        norms = np.linalg.norm(planned, axis=1)
+        norms = norms[np.isfinite(norms)]
+        metrics["max_planned_step_m"] = float(norms.max()) if norms.size else None
+        metrics["max_gait_frequency_scale"] = float(np.max(data["estimate/gait_frequency_scale"]))
     return metrics

@@ -64,7 +64,7 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     """Campaign worker: run one wave-field session, return its figures (module docstring)."""
     from stepmpc.config import load_config
     from stepmpc.app.session import run_session
-    from stepmpc.session_log import read_log
+    from stepmpc.app.session_mcap import read_session
     from stepmpc.model import yaw_of
     from stepmpc.app.summary import forward_window, quat_to_matrix, swings
 
@@ -74,7 +74,7 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     summary = run_session(p["scenario"], p["controller"], p["seed"], directory, config_dir=p["config_dir"],
                           duration=p["sim_duration"], progress=None)
     config = load_config(p["config_dir"], overrides)
-    log = read_log(directory / "emulator.npz")
+    log = read_session(directory).emulator
     truth = log["truth"]
     time = truth["hw_time"]
     commanded = log.streams.get("velocity", {}).get("forward", np.zeros_like(time))

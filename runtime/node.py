@@ -75,6 +75,8 @@ class RuntimeNode:
         self.max_consecutive_failures = max_consecutive_failures
         self.stats = RuntimeStats()
         self.rows: dict[str, list[np.ndarray]] = {}
+        self.plans: dict[str, list[np.ndarray]] = {}  # each LMPC plan adopted, when first used
+        self._plan_time: float | None = None
         self._stop = False
 
     def request_stop(self, *_args) -> None:
@@ -148,9 +150,16 @@ class RuntimeNode:
                "step_target": np.full(3, np.nan) if target is None else target,
                "stance_side": -1 if stance is None else SIDES.index(stance),
                "sole": [state.sole[side] for side in SIDES], "yaw_ref": controller.yaw_ref,
-               "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status.code}
+               "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status.code, "q": state.q}
         for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
+        planner = getattr(controller.stepping, "planner", None)  # the LMPC's; none for the capture point
+        if planner is not None and planner.plan is not None and planner.plan_time != self._plan_time:
+            self._plan_time = planner.plan_time
+            plan = planner.plan
+            for name, value in (("time", planner.plan_time), ("com", plan.x[:, 0:3]), ("step1", plan.step1),
+                                ("step2", plan.step2)):
+                self.plans.setdefault(name, []).append(np.array(value, dtype=float))
 
     def log_arrays(self) -> dict[str, np.ndarray]:
         """The runtime's log streams (see `write_log`)."""
@@ -161,8 +170,10 @@ class RuntimeNode:
                 arrays[f"estimate/{name}"] = arrays[f"estimate/{name}"].astype(np.int64)
         if "estimate/tsc_failed" in arrays:
             arrays["estimate/tsc_failed"] = arrays["estimate/tsc_failed"].astype(bool)
+        arrays.update({f"plan/{name}": np.array(values) for name, values in self.plans.items()})
         arrays.update({"timing/tick_us": np.array(self.stats.tick_us), "timing/tsc_us": np.array(counters.tsc_us),
-                       "timing/lmpc_solve_us": np.array(counters.lmpc_solve_us)})
+                       "timing/lmpc_solve_us": np.array(counters.lmpc_solve_us),
+                       "timing/lmpc_solve_at": np.array(counters.lmpc_solve_at, dtype=float)})
         arrays.update(terrain_arrays(self.controller.terrain.history))
         return arrays
 
@@ -174,7 +185,10 @@ class RuntimeNode:
         gait's stance foot, 0 left, 1 right, -1 standing; sole: the estimated sole points, left
         and right, m world; yaw_ref: the heading reference, rad from world x; tsc_failed: the TSC
         QP failed this tick; tsc_status: its solver's status code, `TaskSpaceController.last_status`,
-        OSQP's or DAQP's as meta's tsc_solver says), timing/*
+        OSQP's or DAQP's as meta's tsc_solver says; q: the estimated Pinocchio configuration (25)),
+        plan/* one row per LMPC plan adopted, at the first tick it was there (time: the plan's
+        start, s; com (N + 1, 3): its CoM path, m world; step1, step2: its next two steps, m
+        world), timing/* (lmpc_solve_at: the state time each solve started from, s)
         compute samples in microseconds, terrain/* one row per terrain plane estimate
         (`terrain_arrays`), and meta (JSON: strategy, counters, disarmed_unhealthy with
         disarm_reason and disarm_time (s), tsc_solver: the TSC's QP solver, "osqp" or "daqp",

@@ -141,6 +141,7 @@ class EmulatorNode:
                     self.counters.rejected += 1
                 self.recorder.fault(em.seq, item[1], item[2])
             elif isinstance(item[1], ArmRequest):
+                self.recorder.record("arm", item[1], arrival_tick=em.seq)
                 if item[1].action == ArmAction.ARM:
                     em.arm()
                     self.recorder.event(em.seq, em.time, "armed")
@@ -170,8 +171,9 @@ class EmulatorNode:
         em, rec = self.emulator, self.recorder
         telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         velocity = em.velocity_command()
-        self._publish_slow("velocity", velocity, telemetry, (velocity.forward, velocity.lateral, velocity.yaw_rate))
-        rec.record("velocity", velocity)
+        published = self._publish_slow("velocity", velocity, telemetry,
+                                       (velocity.forward, velocity.lateral, velocity.yaw_rate))
+        rec.record("velocity", velocity, published=published)
         if self.oracle:
             oracle = em.oracle_state()
             self.pub["oracle"].put(oracle)
@@ -186,18 +188,21 @@ class EmulatorNode:
         em, rec = self.emulator, self.recorder
         telemetry = em.seq % em.hw.ticks_per_telemetry == 0
         status = self._status()
-        self._publish_slow("status", status, telemetry, (status.drive_mode, status.watchdog_trips, status.fallen))
-        rec.record("status", status)
+        published = self._publish_slow("status", status, telemetry,
+                                       (status.drive_mode, status.watchdog_trips, status.fallen))
+        rec.record("status", status, published=published)
         truth = em.ground_truth()
-        self._publish_slow("ground_truth", truth, telemetry)
-        rec.record("truth", truth)
+        rec.record("truth", truth, published=self._publish_slow("ground_truth", truth, telemetry))
 
-    def _publish_slow(self, name: str, msg, telemetry: bool, content=None) -> None:
+    def _publish_slow(self, name: str, msg, telemetry: bool, content=None) -> bool:
         """Publish `msg` on key `name` with the telemetry, or when its `content` (what its
-        subscribers act on) differs from what went out last."""
+        subscribers act on) differs from what went out last; whether it went out (the log's
+        `published` column: the session's MCAP has the link's messages as sent)."""
         if telemetry or (content is not None and content != self._published_content.get(name)):
             self.pub[name].put(msg)
             self._published_content[name] = content
+            return True
+        return False
 
     # -------------------------------------------------------------- main loop
     def _wait_for_arm(self, packet) -> bool:

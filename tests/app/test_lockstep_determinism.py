@@ -65,6 +65,29 @@ def test_sessions_give_byte_identical_logs(session_logs):
         assert other.read_bytes() == first, first_difference(session_logs[0], other)
 
 
+def _mcap_messages(path) -> dict[str, list[tuple[int, bytes]]]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        messages = {}
+        for _, channel, message in make_reader(stream).iter_messages():
+            messages.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return messages
+
+
+def test_session_mcaps_differ_only_in_wall_clock_timing(session_logs):
+    """The session's MCAP: every channel but /runtime/timing (compute times, wall clock) has the same
+    messages, byte for byte, in every run."""
+    first = _mcap_messages(session_logs[0].parent / "session.mcap")
+    assert first.pop("/runtime/timing")
+    for other in session_logs[1:]:
+        messages = _mcap_messages(other.parent / "session.mcap")
+        messages.pop("/runtime/timing")
+        assert messages.keys() == first.keys()
+        for topic, rows in first.items():
+            assert messages[topic] == rows, topic
+
+
 def test_session_commands_equal_the_in_process_node(session_logs):
     config = load_config()
     hardware = InProcessHardware(Emulator(config, SCENARIO), SECONDS)
