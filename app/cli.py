@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "stepmpc.sim.cli",
     "stepmpc.runtime.cli",
     "stepmpc.app.session",
+    "stepmpc.app.view",
     "stepmpc.app.benches",
     "stepmpc.experiments.cli",
 ]

@@ -20,6 +20,7 @@ CPU of their own (`--cpu`); with `--realtime` both also run as realtime processe
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -41,6 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="config/scenarios/NAME.toml or a path (default: default)")
     session.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
     session.add_argument("--gui", action="store_true", help="open the emulator's PyBullet window")
+    session.add_argument("--live", action="store_true",
+                         help="serve a live 3D view (Rerun's web viewer, `stepmpc live`), kept up after the run until Ctrl-C")
     session.add_argument("--realtime", action="store_true", help="pace by the wall clock, the LMPC on a worker thread (default: lockstep)")
     session.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
     session.add_argument("--duration", type=float, default=None, metavar="S",
@@ -118,8 +121,10 @@ def _sim_outcome(sim_output: Path) -> dict:
 
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
-                config_dir: str | None = None, plots: bool = True, progress=sys.stderr) -> dict:
-    """Run one session (see module docstring) and return its summary."""
+                config_dir: str | None = None, plots: bool = True, progress=sys.stderr, on_link=None) -> dict:
+    """Run one session (see module docstring) and return its summary. `on_link(endpoint)`, if
+    given, is called once the emulator is started, with the endpoint it listens on (the live view
+    connects there)."""
     from stepmpc.codegen.build import shared_library
     from stepmpc.config import load_config
     from stepmpc.config.scenario import load_scenario
@@ -161,6 +166,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     start = time.perf_counter()
     with open(out / "sim.out", "w") as sim_out, open(out / "runtime.out", "w") as runtime_out:
         sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=subprocess.STDOUT)
+        if on_link is not None:
+            on_link(endpoint)
         runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out,
                                    stderr=subprocess.STDOUT)
         watcher = None
@@ -208,8 +215,13 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
 
 
 def run_session_command(args) -> int:
-    summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
-                          args.duration, args.oracle, args.config, plots=not args.no_plots,
-                          progress=None if args.quiet else sys.stderr)
-    print(json.dumps(summary, indent=2))
+    from stepmpc.commandline import LiveView
+
+    with LiveView(args.config, args.scenario, sys.stderr) if args.live else contextlib.nullcontext() as live:
+        summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
+                              args.duration, args.oracle, args.config, plots=not args.no_plots,
+                              progress=None if args.quiet else sys.stderr, on_link=live and live.start)
+        print(json.dumps(summary, indent=2), flush=True)
+        if live:
+            live.hold()
     return 0 if summary["survived"] else 1

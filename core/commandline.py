@@ -5,6 +5,7 @@ registers its subcommands with the `stepmpc` command of `stepmpc.app.cli`; none 
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 
@@ -45,3 +46,64 @@ def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubPar
 def print_json(obj) -> None:
     """Print one JSON object on stdout (the machine-readable output of every --json command)."""
     print(json.dumps(obj, indent=2, sort_keys=False))
+
+
+LIVE_WEB_PORT, LIVE_GRPC_PORT = 9090, 9876  # the live view's page and data stream (`stepmpc live`)
+
+
+def live_view_url(web_port: int = LIVE_WEB_PORT, grpc_port: int = LIVE_GRPC_PORT) -> str:
+    """The address of the web viewer that `stepmpc live` or `stepmpc view` serves."""
+    return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy"
+
+
+class LiveView:
+    """`stepmpc live` in a process of its own (it adds nothing to the tick of the emulator or the
+    runtime), following an emulator: `start(endpoint)` once the emulator listens there, `hold()`
+    once the run is over (the view still shows all of it) until Ctrl-C; leaving the `with` block
+    stops it. Its output goes to `stream`."""
+
+    def __init__(self, config_dir: str | None, scenario: str, stream):
+        self.config_dir, self.scenario, self.stream = config_dir, scenario, stream
+        self.process = None
+
+    def __enter__(self) -> "LiveView":
+        return self
+
+    def start(self, endpoint: str) -> None:
+        import subprocess
+        import sys
+
+        command = [sys.executable, "-m", "stepmpc.app.cli"] + (["--config", str(self.config_dir)] if self.config_dir else [])
+        command += ["live", "--connect", endpoint.replace("0.0.0.0", "127.0.0.1"), "--scenario", self.scenario]
+        self.process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+        atexit.register(self.stop)  # also when the run ends in an error
+        print(f"live view: {live_view_url()}", file=self.stream, flush=True)
+
+    def hold(self) -> None:
+        import signal
+
+        if self.process is None:
+            return
+        print(f"live view still at {live_view_url()} (Ctrl-C to stop it)", file=self.stream, flush=True)
+        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM ends the hold as Ctrl-C
+        try:
+            self.process.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        import signal
+        import subprocess
+
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)  # `stepmpc live` ends on it as on Ctrl-C
+            try:
+                self.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()

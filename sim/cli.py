@@ -9,7 +9,7 @@ import os
 import sys
 import time
 
-from stepmpc.commandline import add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
+from stepmpc.commandline import LiveView, add_cpu_argument, bench_subparsers, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 from stepmpc.realtime import RealtimeProcess
 
@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                      help="also connect to this endpoint, e.g. a `stepmpc router` (repeatable)")
     sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
+    sim.add_argument("--live", action="store_true",
+                     help="serve a live 3D view (Rerun's web viewer, `stepmpc live`), kept up after the run until Ctrl-C")
     add_cpu_argument(sim)
     sim.set_defaults(func=run_sim)
 
@@ -73,7 +75,10 @@ def run_sim(args) -> int:
     with realtime.io_threads() if realtime is not None else contextlib.nullcontext():  # the node's Zenoh session
         node = EmulatorNode(emulator, lockstep=not args.realtime, oracle=args.oracle, listen=args.listen,
                             connect=args.connect, realtime=realtime)
+    live = LiveView(args.config, args.scenario, sys.stderr) if args.live else contextlib.nullcontext()
     try:
+        if args.live:
+            live.start((args.listen or config.hardware.link.listen)[0])
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
               f"waiting for an arm request on {node.keys.arm}", flush=True)
@@ -88,6 +93,9 @@ def run_sim(args) -> int:
         outcome["scheduling"] = realtime.scheduling
     outcome["log"] = log
     print(json.dumps(outcome), flush=True)
+    with live:
+        if args.live:
+            live.hold()
     return 0 if outcome["end"] != "no arm request" else 1
 
 

@@ -1,0 +1,210 @@
+"""The live view and the replay in Rerun's web viewer: `stepmpc live` (started by `stepmpc session
+--live` and `stepmpc sim --live`) and `stepmpc view FILE.mcap`.
+
+Rerun serves its viewer as a web page from this process (the viewer's web build ships in the
+`rerun-sdk` wheel): no display is needed where the session runs; open the printed address in a
+browser (on another machine: forward the two ports). The scene is `stepmpc.app.scene`'s, as in the
+session's MCAP: the robot from the URDF's primitives posed each frame, the terrain, the feet, the
+footsteps, the capture point, the CoM path, the push.
+
+Live, the view runs in a process of its own, fed by the link's tools-only ground-truth key (the
+emulator publishes it at the telemetry rate anyway): it adds nothing to the emulator's or the
+runtime's tick. What only the runtime knows (its estimate and the LMPC plan) is not on the link,
+so the live view shows the ground truth; the replay of a session's MCAP shows both. Units SI;
+world frame x forward, y left, z up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stepmpc.commandline import LIVE_GRPC_PORT as GRPC_PORT
+from stepmpc.commandline import LIVE_WEB_PORT as WEB_PORT
+from stepmpc.commandline import live_view_url
+
+from .scene import SceneFrame, SessionScene, Shape
+
+TIMELINE = "hw_time"
+RGBA = {"truth": (190, 190, 200, 255), "estimate": (50, 115, 240, 90), "terrain": (140, 155, 128, 255),
+        "contact": (25, 205, 50, 255), "swing": (150, 150, 150, 255), "force": (240, 150, 25, 255),
+        "taken": (115, 90, 65, 220), "planned": (25, 215, 75, 240), "plan": (25, 205, 230, 200),
+        "capture_point": (230, 25, 25, 255), "com": (255, 140, 0, 255), "push": (230, 25, 150, 255)}
+CAMERA_POSITION, CAMERA_TARGET = (2.5, 1.6, 1.0), (1.1, 0.0, 0.5)  # m, world: the first camera
+FORCE_SCALE = 5e-4  # m/N, as in the MCAP's scene (foxglove_scene)
+PUSH_SCALE = 2e-3  # m/N
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    live = subparsers.add_parser("live", help="serve a live 3D view of a running session (Rerun web viewer)")
+    live.add_argument("--connect", metavar="ENDPOINT", required=True, help="the emulator's Zenoh endpoint")
+    live.add_argument("--scenario", default="default", metavar="NAME", help="its scenario (the terrain drawn)")
+    _ports(live)
+    live.set_defaults(func=run_live_command)
+    view = subparsers.add_parser("view", help="replay a session's MCAP log in the 3D view (Rerun web viewer)")
+    view.add_argument("log", metavar="FILE", help="a session.mcap (or a session directory)")
+    _ports(view)
+    view.set_defaults(func=run_view_command)
+
+
+def _ports(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--web-port", type=int, default=WEB_PORT, help=f"the viewer's page (default {WEB_PORT})")
+    parser.add_argument("--grpc-port", type=int, default=GRPC_PORT, help=f"its data stream (default {GRPC_PORT})")
+
+
+def serve(name: str, web_port: int, grpc_port: int) -> str:
+    """Start Rerun's data server and web viewer in this process; returns the viewer's address."""
+    import rerun as rr
+
+    import rerun.blueprint as rrb
+
+    # One 3D view looking at the start from the front left (double-click the robot to follow it);
+    # the panels folded away.
+    blueprint = rrb.Blueprint(
+        rrb.Spatial3DView(origin="/world", name="stepmpc", eye_controls=rrb.EyeControls3D(
+            position=CAMERA_POSITION, look_target=CAMERA_TARGET, eye_up=(0.0, 0.0, 1.0))),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"))
+    rr.init(f"stepmpc {name}", spawn=False)
+    rr.serve_grpc(grpc_port=grpc_port, server_memory_limit="1GiB", default_blueprint=blueprint)
+    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=f"rerun+http://127.0.0.1:{grpc_port}/proxy")
+    rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    return live_view_url(web_port, grpc_port)
+
+
+class RerunScene:
+    """Logs a scene to the current Rerun recording: the static parts once, then frame by frame."""
+
+    def __init__(self, shapes: list[Shape], terrain_mesh: tuple[np.ndarray, np.ndarray], foot,
+                 with_estimate: bool):
+        import rerun as rr
+
+        self.rr = rr
+        self.foot = foot
+        vertices, triangles = terrain_mesh
+        rr.log("world/terrain", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles.reshape(-1, 3),
+                                          albedo_factor=RGBA["terrain"]), static=True)
+        for source in ("truth", "estimate") if with_estimate else ("truth",):
+            for shape in shapes:
+                path = f"world/{source}/{shape.link}"
+                if shape.kind == "box":
+                    rr.log(path, rr.Boxes3D(half_sizes=[0.5 * shape.size], centers=[shape.position],
+                                            quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)], colors=RGBA[source],
+                                            fill_mode="solid"), static=True)
+                else:
+                    rr.log(path, rr.Cylinders3D(lengths=[shape.length], radii=[shape.radius], centers=[shape.position],
+                                                quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)],
+                                                colors=RGBA[source], fill_mode="solid"), static=True)
+
+    def log(self, frame: SceneFrame) -> None:
+        rr = self.rr
+        rr.set_time(TIMELINE, duration=frame.time)
+        for source, links in (("truth", frame.truth_links), ("estimate", frame.estimate_links)):
+            for name, pose in (links or {}).items():
+                rr.log(f"world/{source}/{name}", rr.Transform3D(translation=pose.position,
+                                                                quaternion=rr.Quaternion(xyzw=pose.quat_xyzw)))
+        soles = np.array(list(frame.truth_soles.values()))
+        on = frame.contact > 0.5
+        rr.log("world/feet", rr.Points3D(soles, radii=0.02, colors=[RGBA["contact" if c else "swing"] for c in on]))
+        rr.log("world/feet/force", rr.Arrows3D(origins=soles[on], vectors=frame.foot_force[on] * FORCE_SCALE,
+                                               colors=RGBA["force"]))
+        steps = list(frame.taken_steps) + ([frame.planned_step] if frame.planned_step is not None else [])
+        colors = [RGBA["taken"]] * len(frame.taken_steps) + [RGBA["planned"]] * (frame.planned_step is not None)
+        half = [0.5 * (self.foot.heel_length + self.foot.toe_length), 0.5 * self.foot.width, 0.005]
+        rr.log("world/footsteps", rr.Boxes3D(
+            centers=[s.position + [0.0, 0.0, 0.005] for s in steps], half_sizes=[half] * len(steps),
+            rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=s.yaw) for s in steps],
+            colors=colors, fill_mode="solid"))
+        rr.log("world/capture_point", rr.Points3D([frame.capture_point], radii=0.025, colors=RGBA["capture_point"]))
+        rr.log("world/com_path", rr.LineStrips3D([frame.com_trail], colors=RGBA["com"], radii=0.005))
+        if frame.plan_com is not None:
+            rr.log("world/plan/com", rr.LineStrips3D([frame.plan_com], colors=RGBA["plan"], radii=0.005))
+            rr.log("world/plan/steps", rr.Points3D(frame.plan_steps, radii=0.025, colors=RGBA["plan"]))
+        if frame.push is not None:
+            point, force = frame.push
+            rr.log("world/push", rr.Arrows3D(origins=[point - force * PUSH_SCALE], vectors=[force * PUSH_SCALE],
+                                             colors=RGBA["push"], radii=0.01))
+        else:
+            rr.log("world/push", rr.Clear(recursive=False))
+
+
+def _wait_forever(url: str) -> int:
+    print(f"serving {url} (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        return 0
+
+
+def run_view_command(args) -> int:
+    from stepmpc.config import load_config
+
+    from .session_mcap import read_session
+
+    path = Path(args.log)
+    if not path.exists():
+        print(f"stepmpc view: no such log {path}", file=sys.stderr)
+        return 2
+    session = read_session(path)
+    config = load_config(args.config)
+    with_estimate = session.runtime is not None and "estimate/q" in session.runtime
+    scene = SessionScene(session.emulator.meta, config, with_estimate)
+    url = serve(path.stem, args.web_port, args.grpc_port)
+    view = RerunScene(scene.shapes, scene.terrain_mesh, config.robot.foot, with_estimate)
+    for frame in scene.frames(session.emulator, session.runtime):
+        view.log(frame)
+    return _wait_forever(url)
+
+
+def run_live_command(args) -> int:
+    """Serve the view and feed it the ground truth of the emulator at `args.connect` until the
+    emulator goes quiet for good (Ctrl-C or SIGTERM stops it)."""
+    import signal
+
+    from stepmpc.config import load_config
+    from stepmpc.config.scenario import load_scenario
+    from stepmpc.link import keys, open_session, subscribe
+    from stepmpc.messages import GroundTruth, decode
+    from stepmpc.model import RobotModel
+
+    from .scene import SceneTracker, terrain_mesh
+
+    config = load_config(args.config)
+    scenario = load_scenario(args.scenario, args.config)
+    tracker = SceneTracker(RobotModel(config.robot), scenario.terrain)
+    url = serve("live", args.web_port, args.grpc_port)
+    view = RerunScene(tracker.poser.shapes(), terrain_mesh(scenario.terrain), config.robot.foot, False)
+    robot_id = config.hardware.link.robot_id
+    inbox: queue.Queue = queue.Queue()
+
+    def keep(data: bytes) -> None:  # Zenoh's thread: decode only, the drawing is this process's main loop
+        try:
+            inbox.put(decode(GroundTruth, data, robot_id))
+        except ValueError:
+            pass
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # stopped by the session: as Ctrl-C
+    session = open_session("peer", (), [args.connect])
+    subscriber = subscribe(session, keys(robot_id).ground_truth, keep)
+    print(f"live view: {url}", flush=True)
+    try:
+        while True:
+            try:
+                truth = inbox.get(timeout=0.5)  # a timeout: a signal is handled while nothing comes
+            except queue.Empty:
+                continue
+            while not inbox.empty():  # behind: draw the newest, keep the touchdowns of those skipped
+                tracker.frame(truth)
+                truth = inbox.get_nowait()
+            view.log(tracker.frame(truth))
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        subscriber.undeclare()
+        session.close()
