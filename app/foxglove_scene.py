@@ -8,22 +8,13 @@ import math
 
 import numpy as np
 
-from .scene import Footstep, SceneFrame, Shape
+from .scene import COLORS, FOOT_THICKNESS, FORCE_SCALE, PUSH_SCALE, Footstep, SceneFrame, Shape
 
 TOPICS = {"/truth/tf": "FrameTransforms", "/estimate/tf": "FrameTransforms", "/scene/robot": "SceneUpdate",
           "/scene/terrain": "SceneUpdate", "/scene/feet": "SceneUpdate", "/scene/footsteps": "SceneUpdate",
           "/scene/capture_point": "SceneUpdate", "/scene/com_path": "SceneUpdate", "/scene/push": "SceneUpdate"}
 WORLD = "world"
-FOOT_THICKNESS = 0.01  # m, a footstep marker's height
-FORCE_SCALE = 5e-4  # m/N: a foot's ground force is drawn 0.1 m long per 200 N
-PUSH_SCALE = 2e-3  # m/N: the push arrow, 0.2 m per 100 N
 LIFETIME_S = 0.1  # s: a per-frame entity is gone unless the next frame (20 ms later) replaces it
-
-COLORS = {"truth": (0.75, 0.75, 0.78, 1.0), "estimate": (0.2, 0.45, 0.95, 0.35), "terrain": (0.55, 0.6, 0.5, 1.0),
-          "contact": (0.1, 0.8, 0.2, 1.0), "swing": (0.6, 0.6, 0.6, 1.0), "force": (0.95, 0.6, 0.1, 1.0),
-          "taken": (0.45, 0.35, 0.25, 0.8), "planned": (0.1, 0.85, 0.3, 0.9), "plan": (0.1, 0.8, 0.9, 0.6),
-          "capture_point": (0.9, 0.1, 0.1, 1.0), "com": (1.0, 0.55, 0.0, 1.0), "push": (0.9, 0.1, 0.6, 1.0)}
-
 
 def _m():
     import foxglove.messages as messages
@@ -42,7 +33,7 @@ def _stamp(ns: int):
 
 
 def _color(name: str):
-    r, g, b, a = COLORS[name]
+    r, g, b, a = (c / 255.0 for c in COLORS[name])
     return _m().Color(r=r, g=g, b=b, a=a)
 
 

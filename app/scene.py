@@ -19,6 +19,14 @@ import pinocchio as pin
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
 COM_TRAIL_S = 3.0  # s of the true CoM path drawn behind the robot
+FORCE_SCALE = 5e-4  # m/N: a foot's ground force is drawn 0.1 m long per 200 N
+PUSH_SCALE = 2e-3  # m/N: the push arrow, 0.2 m per 100 N, its head at the point pushed
+FOOT_THICKNESS = 0.01  # m, a footstep marker's height
+# What is drawn in which colour (RGBA, 0-255), in both viewers.
+COLORS = {"truth": (190, 190, 200, 255), "estimate": (50, 115, 240, 90), "terrain": (140, 155, 128, 255),
+          "contact": (25, 205, 50, 255), "swing": (150, 150, 150, 255), "force": (240, 150, 25, 255),
+          "taken": (115, 90, 65, 220), "planned": (25, 215, 75, 240), "plan": (25, 205, 230, 200),
+          "capture_point": (230, 25, 25, 255), "com": (255, 140, 0, 255), "push": (230, 25, 150, 255)}
 
 
 @dataclass(frozen=True)

@@ -28,16 +28,11 @@ from stepmpc.commandline import LIVE_GRPC_PORT as GRPC_PORT
 from stepmpc.commandline import LIVE_WEB_PORT as WEB_PORT
 from stepmpc.commandline import live_view_url
 
-from .scene import SceneFrame, SessionScene, Shape
+from .scene import COLORS as RGBA
+from .scene import FOOT_THICKNESS, FORCE_SCALE, PUSH_SCALE, SceneFrame, SessionScene, Shape
 
 TIMELINE = "hw_time"
-RGBA = {"truth": (190, 190, 200, 255), "estimate": (50, 115, 240, 90), "terrain": (140, 155, 128, 255),
-        "contact": (25, 205, 50, 255), "swing": (150, 150, 150, 255), "force": (240, 150, 25, 255),
-        "taken": (115, 90, 65, 220), "planned": (25, 215, 75, 240), "plan": (25, 205, 230, 200),
-        "capture_point": (230, 25, 25, 255), "com": (255, 140, 0, 255), "push": (230, 25, 150, 255)}
 CAMERA_POSITION, CAMERA_TARGET = (2.5, 1.6, 1.0), (1.1, 0.0, 0.5)  # m, world: the first camera
-FORCE_SCALE = 5e-4  # m/N, as in the MCAP's scene (foxglove_scene)
-PUSH_SCALE = 2e-3  # m/N
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -115,9 +110,9 @@ class RerunScene:
                                                colors=RGBA["force"]))
         steps = list(frame.taken_steps) + ([frame.planned_step] if frame.planned_step is not None else [])
         colors = [RGBA["taken"]] * len(frame.taken_steps) + [RGBA["planned"]] * (frame.planned_step is not None)
-        half = [0.5 * (self.foot.heel_length + self.foot.toe_length), 0.5 * self.foot.width, 0.005]
+        half = [0.5 * (self.foot.heel_length + self.foot.toe_length), 0.5 * self.foot.width, 0.5 * FOOT_THICKNESS]
         rr.log("world/footsteps", rr.Boxes3D(
-            centers=[s.position + [0.0, 0.0, 0.005] for s in steps], half_sizes=[half] * len(steps),
+            centers=[s.position + [0.0, 0.0, half[2]] for s in steps], half_sizes=[half] * len(steps),
             rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=s.yaw) for s in steps],
             colors=colors, fill_mode="solid"))
         rr.log("world/capture_point", rr.Points3D([frame.capture_point], radii=0.025, colors=RGBA["capture_point"]))
