@@ -146,7 +146,11 @@ def run_view_command(args) -> int:
     if not path.exists():
         print(f"stepmpc view: no such log {path}", file=sys.stderr)
         return 2
-    session = read_session(path)
+    try:
+        session = read_session(path)
+    except Exception as err:  # not an MCAP, or not a session's: one line, no traceback
+        print(f"stepmpc view: {path} is not a session log ({type(err).__name__}: {err})", file=sys.stderr)
+        return 2
     config = load_config(args.config)
     with_estimate = session.runtime is not None and "estimate/q" in session.runtime
     scene = SessionScene(session.emulator.meta, config, with_estimate)

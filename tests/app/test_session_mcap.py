@@ -117,3 +117,15 @@ def test_reader_gives_the_processes_logs(session):
         for name in runtime.files:
             if name != "meta":
                 assert np.array_equal(read.runtime[name], runtime[name], equal_nan=True), name
+
+
+@pytest.mark.parametrize("content", [None, b"not an mcap"])
+def test_view_refuses_what_is_not_a_session_log_in_one_line(tmp_path, capsys, content):
+    from stepmpc.app.cli import main
+
+    path = tmp_path / "x.mcap"
+    if content is not None:
+        path.write_bytes(content)
+    assert main(["view", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "stepmpc view:" in err and "Traceback" not in err
