@@ -261,6 +261,33 @@ def _scene_channels(out: _Channels, emulator_log, runtime_log, config) -> None:
 
 
 # ---------------------------------------------------------------------------- reading back
+def decode_wire_rows(cls: type, data: list[bytes]) -> dict[str, np.ndarray]:
+    """Many wire messages of class `cls` at once, as columns (one per field of `cls`, a row per
+    message): what `stepmpc.messages.decode` gives one by one, with its checks (magic, version,
+    kind, size, finite values), in one pass."""
+    from stepmpc import messages
+
+    header = [("magic", "S4"), ("version", "<u2"), ("kind", "<u2"), ("robot_id", "<u2"), ("reserved", "<u2"),
+              ("size", "<u4"), ("seq", "<i8"), ("hw_time", "<f8")]
+    payload = messages.payload_dtype(cls)
+    dtype = np.dtype(header + [(name, payload[name]) for name in payload.names])
+    if any(len(d) != dtype.itemsize for d in data):
+        raise messages.MessageError("size", f"a {cls.__name__} in the log is not {dtype.itemsize} bytes")
+    table = np.frombuffer(b"".join(data), dtype)
+    if (np.any(table["magic"] != messages.MAGIC) or np.any(table["version"] != messages.SCHEMA_VERSION)
+            or np.any(table["kind"] != messages.KINDS[cls])):
+        raise messages.MessageError("kind", f"the log's {cls.__name__} channel holds other messages")
+    columns = {}
+    for field in dataclasses.fields(cls):
+        column = table[field.name]
+        if column.dtype.base.kind == "f" and not np.all(np.isfinite(column)):
+            raise messages.MessageError("non_finite", f"{cls.__name__}.{field.name} contains NaN or infinity")
+        kind = column.dtype.base.kind
+        columns[field.name] = column.astype(bool if kind == "u" else np.int64 if kind == "i" else float)
+    return columns
+
+
+
 @dataclass
 class Session:
     """A session read back from its MCAP: the emulator's log (as `stepmpc.session_log.read_log`
@@ -290,7 +317,8 @@ def read_session(path: str | Path) -> Session:
                        "/link/hw/arm": "arm"}
     published_topics = {"/link/hw/status": "status", "/link/cmd/velocity": "velocity",
                         "/link/tools/ground_truth": "truth"}
-    rows: dict[str, list] = {}
+    rows: dict[str, list[bytes]] = {}
+    kinds_of: dict[str, type] = {}
     arrival: dict[str, list] = {}
     published: dict[str, set[int]] = {name: set() for name in published_topics.values()}
     json_rows: dict[str, list[dict]] = {}
@@ -299,21 +327,22 @@ def read_session(path: str | Path) -> Session:
         metadata = {record.name: record.metadata for record in reader.iter_metadata()}
         meta = json.loads(metadata["emulator"]["meta"])
         tick_rate = float(meta["tick_rate"])
-        for schema, channel, message in reader.iter_messages():
+        # In the file's order, which is the log time's (`_Channels.write`): no merge of the chunks needed.
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             if channel.topic in published_topics:
                 published[published_topics[channel.topic]].add(message.log_time)
             elif channel.topic in emulator_topics:
                 name = emulator_topics[channel.topic]
-                rows.setdefault(name, []).append(messages.decode(kinds[schema.name], message.data))
+                kinds_of[name] = kinds[schema.name]
+                rows.setdefault(name, []).append(message.data)
                 if name in ("command", "arm"):
                     arrival.setdefault(name, []).append(int(round(message.log_time * tick_rate / 1e9)))
             elif channel.message_encoding == "json" and (channel.topic.startswith("/emulator/")
                                                         or channel.topic.startswith("/runtime/")):
                 json_rows.setdefault(channel.topic, []).append(json.loads(message.data))
     streams: dict[str, dict[str, np.ndarray]] = {}
-    for name, msgs in rows.items():
-        streams[name] = {f.name: np.array([np.asarray(getattr(m, f.name)) for m in msgs])
-                         for f in dataclasses.fields(msgs[0])}
+    for name, data in rows.items():
+        streams[name] = decode_wire_rows(kinds_of[name], data)
         if name in arrival:
             streams[name]["arrival_tick"] = np.array(arrival[name], dtype=np.int64)
     for name, times in published.items():  # the ticks whose message also went out on the link
