@@ -7,8 +7,11 @@ either process dies, or on Ctrl-C. On two or more CPUs the emulator and the runt
 CPU of their own (`--cpu`); with `--realtime` both also run as realtime processes
 (`stepmpc.realtime`, `[hardware.realtime]`). It then writes into the output directory:
 
-    emulator.npz   the emulator's session log (stepmpc.session_log)
-    runtime.npz    the runtime's log (estimate and compute times; stepmpc.runtime.node)
+    session.mcap   the session log: the link's messages, the runtime's channels and the viewers'
+                   (stepmpc.app.session_mcap), written from the two logs below; the summary and
+                   the plots read it
+    emulator.npz   the emulator's own log (stepmpc.session_log)
+    runtime.npz    the runtime's own log (estimate and compute times; stepmpc.runtime.node)
     summary.json   the figures of stepmpc.app.summary, and how each process ended (`processes`)
     *.png          plots (stepmpc.app.plots)
     sim.out, runtime.out   each process's standard output; sim.err, runtime.err its standard error
@@ -31,6 +34,7 @@ summary's `sim_overrides` lists them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -60,6 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="config/scenarios/NAME.toml or a path (default: default)")
     session.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
     session.add_argument("--gui", action="store_true", help="open the emulator's PyBullet window")
+    session.add_argument("--live", action="store_true",
+                         help="serve a live 3D view (Rerun's web viewer, `stepmpc live`), kept up after the run until Ctrl-C")
     session.add_argument("--realtime", action="store_true", help="pace by the wall clock, the LMPC on a worker thread (default: lockstep)")
     session.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
     session.add_argument("--duration", type=float, default=None, metavar="S",
@@ -161,15 +167,18 @@ def _sim_outcome(sim_output: Path) -> dict:
 def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir: Path | None = None,
                 gui: bool = False, realtime: bool = False, duration: float | None = None, oracle: bool = False,
                 config_dir: str | None = None, plots: bool = True, progress=sys.stderr,
-                sim_overrides: list[str] = ()) -> dict:
+                sim_overrides: list[str] = (), on_link=None) -> dict:
     """Run one session (see module docstring) and return its summary. `sim_overrides`:
-    `SECTION.KEY=VALUE` for the emulator only (model mismatch, faults)."""
+    `SECTION.KEY=VALUE` for the emulator only (model mismatch, faults). `on_link(endpoint)`, if
+    given, is called once the emulator is started, with the endpoint it listens on (the live view
+    connects there)."""
     from stepmpc.codegen.build import shared_library
     from stepmpc.config import OVERRIDES_ENV, active_overrides, load_config
     from stepmpc.config.scenario import load_scenario
     from stepmpc.link import free_endpoint
     from stepmpc.session_log import read_log
 
+    from .session_mcap import SESSION_LOG, read_session, write_session_mcap
     from .summary import summarize, write_summary
 
     config = load_config(config_dir)
@@ -181,7 +190,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         raise ConfigError("command line", "--duration", f"must be > 0 s (got {duration})")
     out = Path(out_dir or Path("sessions") / f"{loaded.name}-{controller}-s{seed}")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("emulator.npz", "runtime.npz", "summary.json", "sim.err", "runtime.err"):
+    for stale in ("emulator.npz", "runtime.npz", "summary.json", "sim.err", "runtime.err", SESSION_LOG):
         (out / stale).unlink(missing_ok=True)
     endpoint = free_endpoint(config.hardware.link)  # tls/ when the link has certificates
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
@@ -212,6 +221,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
           open(out / "runtime.out", "w") as runtime_out, open(out / "runtime.err", "w") as runtime_err):
         sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=sim_err,
                                env={**os.environ, OVERRIDES_ENV: json.dumps(sim_overrides)})
+        if on_link is not None:
+            on_link(endpoint)
         runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out, stderr=runtime_err)
         watcher = None
         try:
@@ -247,11 +258,13 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         how = f"signal {sim_end['signal']}" if sim_end["signal"] else f"exit code {sim_end['exit_code']}"
         raise SessionError(f"the emulator left no log ({how}; its last words: {sim_end['last_words']}); see "
                            f"{out / 'sim.err'} and {out / 'summary.json'}")
-    emulator_log = read_log(out / "emulator.npz")
     runtime_log = None
     if (out / "runtime.npz").exists():
         with np.load(out / "runtime.npz", allow_pickle=False) as data:
             runtime_log = {name: data[name] for name in data.files}
+    write_session_mcap(out / SESSION_LOG, read_log(out / "emulator.npz"), runtime_log, config)
+    session_log = read_session(out / SESSION_LOG)
+    emulator_log, runtime_log = session_log.emulator, session_log.runtime
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary.update(ended)
@@ -271,17 +284,23 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
 
 
 def run_session_command(args) -> int:
-    try:
-        summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
-                              args.duration, args.oracle, args.config, plots=not args.no_plots,
-                              progress=None if args.quiet else sys.stderr, sim_overrides=args.sim_overrides)
-    except SessionError as err:
-        print(f"stepmpc session: {err}", file=sys.stderr)
-        return 1
-    print(json.dumps(summary, indent=2))
-    for name, ending in summary["processes"].items():
-        if _failed(ending):
-            how = f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
-            print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed ({how}; its last "
-                  f"words: {ending['last_words']})", file=sys.stderr)
+    from stepmpc.commandline import LiveView
+
+    with LiveView(args.config, args.scenario, sys.stderr) if args.live else contextlib.nullcontext() as live:
+        try:
+            summary = run_session(args.scenario, args.controller, args.seed, args.out, args.gui, args.realtime,
+                                  args.duration, args.oracle, args.config, plots=not args.no_plots,
+                                  progress=None if args.quiet else sys.stderr, sim_overrides=args.sim_overrides,
+                                  on_link=live and live.start)
+        except SessionError as err:
+            print(f"stepmpc session: {err}", file=sys.stderr)
+            return 1
+        print(json.dumps(summary, indent=2), flush=True)
+        for name, ending in summary["processes"].items():
+            if _failed(ending):
+                how = f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
+                print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed ({how}; its last "
+                      f"words: {ending['last_words']})", file=sys.stderr)
+        if live:
+            live.hold()
     return 0 if summary["survived"] and not summary["process_failed"] else 1

@@ -10,7 +10,7 @@ import signal
 import sys
 import time
 
-from stepmpc.commandline import add_cpu_argument, bench_subparsers, check_seed, pin_to_cpu, print_json
+from stepmpc.commandline import LiveView, add_cpu_argument, bench_subparsers, check_seed, pin_to_cpu, print_json
 from stepmpc.config import ConfigError, load_config
 from stepmpc.realtime import RealtimeProcess
 
@@ -31,6 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                      help="also connect to this endpoint, e.g. a `stepmpc router` (repeatable)")
     sim.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
+    sim.add_argument("--live", action="store_true",
+                     help="serve a live 3D view (Rerun's web viewer, `stepmpc live`), kept up after the run until Ctrl-C")
     add_cpu_argument(sim)
     sim.set_defaults(func=run_sim)
 
@@ -85,7 +87,10 @@ def run_sim(args) -> int:
         raise
     for sig in (signal.SIGINT, signal.SIGTERM):  # from now on: end the run, with its log
         signal.signal(sig, node.request_stop)
+    live = LiveView(args.config, args.scenario, sys.stderr) if args.live else contextlib.nullcontext()
     try:
+        if args.live:
+            live.start((args.listen or config.hardware.link.listen)[0])
         print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
               f"waiting for an arm request on {node.keys.arm}", flush=True)
@@ -100,6 +105,9 @@ def run_sim(args) -> int:
         outcome["scheduling"] = realtime.scheduling
     outcome["log"] = log
     print(json.dumps(outcome), flush=True)
+    with live:
+        if args.live:
+            live.hold()
     return 1 if outcome["end"] in ("no arm request", "controller gone") else 0
 
 
