@@ -82,7 +82,9 @@ def wire_schema(cls: type) -> bytes:
                              "seq", "hw_time"]},
                   "payload": [{"name": name, "dtype": dtype[name].base.str, "shape": list(dtype[name].shape)}
                               for name in dtype.names],
-                  "doc": "stepmpc.messages: little-endian, header then payload, packed without padding"})
+                  "trailer": {"struct": messages.CHECKSUM.format, "fields": ["crc32"],
+                              "doc": "zlib CRC-32 of the header and payload bytes"},
+                  "doc": "stepmpc.messages: little-endian, header, payload, trailer, packed without padding"})
 
 
 class _Channels:
@@ -264,16 +266,21 @@ def _scene_channels(out: _Channels, emulator_log, runtime_log, config) -> None:
 def decode_wire_rows(cls: type, data: list[bytes]) -> dict[str, np.ndarray]:
     """Many wire messages of class `cls` at once, as columns (one per field of `cls`, a row per
     message): what `stepmpc.messages.decode` gives one by one, with its checks (magic, version,
-    kind, size, finite values), in one pass."""
+    kind, size, checksum, finite values), in one pass."""
+    import zlib
+
     from stepmpc import messages
 
     header = [("magic", "S4"), ("version", "<u2"), ("kind", "<u2"), ("robot_id", "<u2"), ("reserved", "<u2"),
               ("size", "<u4"), ("seq", "<i8"), ("hw_time", "<f8")]
     payload = messages.payload_dtype(cls)
-    dtype = np.dtype(header + [(name, payload[name]) for name in payload.names])
+    dtype = np.dtype(header + [(name, payload[name]) for name in payload.names] + [("crc32", "<u4")])
     if any(len(d) != dtype.itemsize for d in data):
         raise messages.MessageError("size", f"a {cls.__name__} in the log is not {dtype.itemsize} bytes")
     table = np.frombuffer(b"".join(data), dtype)
+    body = dtype.itemsize - messages.CHECKSUM.size
+    if any(zlib.crc32(d[:body]) != crc for d, crc in zip(data, table["crc32"].tolist())):
+        raise messages.MessageError("checksum", f"a {cls.__name__} in the log fails its CRC-32")
     if (np.any(table["magic"] != messages.MAGIC) or np.any(table["version"] != messages.SCHEMA_VERSION)
             or np.any(table["kind"] != messages.KINDS[cls])):
         raise messages.MessageError("kind", f"the log's {cls.__name__} channel holds other messages")

@@ -5,6 +5,7 @@ rates, and the project's reader giving the same streams as the processes' own lo
 
 import json
 import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -71,6 +72,10 @@ def test_link_messages_decode_from_the_files_own_schema(session):
     assert fields["magic"] == b"SMPC" and fields["kind"] == layout["kind"]
     assert fields["hw_time"] == pytest.approx(SECONDS) and message.log_time == round(SECONDS * 1e9)
     assert payload["joint_position"].shape == (18,) and np.isclose(np.linalg.norm(payload["imu_quat_xyzw"]), 1.0)
+    trailer = struct.Struct(layout["trailer"]["struct"])
+    body = len(message.data) - trailer.size
+    assert header.size + payload.dtype.itemsize == body
+    assert trailer.unpack_from(message.data, body)[0] == zlib.crc32(message.data[:body])
 
 
 def _protobuf_class(schema):
