@@ -8,7 +8,9 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
   kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
                      [[P + sigma I, A'], [A, -I / rho]] (single-threaded), a floor for any method
                      that solves it once with dense linear algebra;
-and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs 1e-9 (m, rad/s, N).
+and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs 1e-9 (m, rad/s, N), and
+peer_accuracy_vs_exact the peer's (the same eps_abs is not the same accuracy: OSQP's criterion
+adds eps_rel times the iterates' norms, proxsuite's here is absolute).
 Timing is wall-clock and noisy (shared machine): read the medians and the ratios.
 """
 
@@ -103,10 +105,13 @@ def run(config: Config, problems: int) -> dict:
     peer = ProxsuiteSolver(reference.functions.n_variables, eps_abs=cfg.osqp.eps_abs)
     peer.solve(qps[0])
     splits = [peer.split(qp) for qp in qps]
-    peer_times, _ = _timed(peer.solve_split, splits)
+    peer_times, peer_z = _timed(peer.solve_split, splits)
     floor = kkt_floor_us(qps[len(qps) // 2], cfg.osqp.rho, cfg.osqp.sigma)
     exact = ProxsuiteSolver(reference.functions.n_variables, eps_abs=1e-9)
-    accuracy = _accuracy(c_solutions, [exact.solve(qp) for qp in qps], reference.functions.z_scale, cfg.horizon)
+    z_scale = reference.functions.z_scale
+    exact_plans = [z_scale * exact.solve(qp) for qp in qps]
+    accuracy = _accuracy([_plan(s) for s in c_solutions], exact_plans, cfg.horizon)
+    peer_accuracy = _accuracy([z_scale * z for z in peer_z], exact_plans, cfg.horizon)
 
     c_stats = median_p99(c_times, digits=2)
     peer_stats = median_p99(peer_times, digits=2)
@@ -132,23 +137,28 @@ def run(config: Config, problems: int) -> dict:
         "vs_peer": round(c_stats["median"] / peer_stats["median"], 3),
         "vs_floor": round(c_stats["median"] / floor, 3),
         "accuracy_vs_exact": accuracy,
+        "peer_accuracy_vs_exact": peer_accuracy,
         "osqp_settings": pipeline.osqp_settings(cfg),
     }
 
 
-def _accuracy(solutions, exact_z, z_scale, horizon: int) -> dict:
-    """Largest and median error of the generated solver's plans against proxsuite at eps_abs
-    1e-9 (the exact optimum, to this purpose), in physical units: CoM path (m), angular rates
-    (rad/s), contact forces (N) and the two steps (m)."""
+def _plan(solution) -> np.ndarray:
+    """A solution as the physical decision vector z of stepmpc.lmpc_abi (x_1..x_N, u, delta_c_1, delta_c_2)."""
+    return np.concatenate([solution.x[1:].ravel(), solution.u.ravel(), solution.delta_c_1, solution.delta_c_2])
+
+
+def _accuracy(plans, exact_plans, horizon: int) -> dict:
+    """Largest and median error of plans (physical decision vectors) against proxsuite's at eps_abs
+    1e-9 (the exact optimum, to this purpose): CoM path (m), angular rates (rad/s), contact forces
+    (N) and the two steps (m)."""
     errors = {"com_m": [], "angular_rate_rad_s": [], "force_n": [], "step_m": []}
     n = horizon
-    for solution, z in zip(solutions, exact_z):
-        physical = z_scale * z
-        states = np.abs(solution.x[1:] - physical[:15 * n].reshape(n, 15))
+    for plan, exact in zip(plans, exact_plans):
+        error = np.abs(plan - exact)
+        states = error[:15 * n].reshape(n, 15)
         errors["com_m"].append(states[:, 0:3].max())
         errors["angular_rate_rad_s"].append(states[:, 9:12].max())
-        errors["force_n"].append(np.abs(solution.u - physical[15 * n:21 * n].reshape(n, 6))[:, 0:3].max())
-        steps = np.concatenate([solution.delta_c_1, solution.delta_c_2])
-        errors["step_m"].append(np.abs(steps - physical[21 * n:]).max())
+        errors["force_n"].append(error[15 * n:21 * n].reshape(n, 6)[:, 0:3].max())
+        errors["step_m"].append(error[21 * n:].max())
     return {name: {"max": float(f"{max(v):.3g}"), "median": float(f"{np.median(v):.3g}")}
             for name, v in errors.items()}

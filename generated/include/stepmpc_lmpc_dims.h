@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash c19a4f7726051d071fb800bea7b69595908378b1e8308a2dd0499ef4bcfabce6. */
+ * Input hash 57bf69ef05a8bc849c6dbfb1e6bc16def20396b686c2f9a415a12c2918540276. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
@@ -11,7 +11,7 @@
 #define STEPMPC_LMPC_NC 266         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
 #define STEPMPC_LMPC_NNZ_A 1476
-#define STEPMPC_LMPC_RHO 0.1  /* OSQP's configured initial rho */
+#define STEPMPC_LMPC_RHO 3e-05  /* OSQP's configured initial rho */
 /* Physical z = STEPMPC_LMPC_Z_SCALE * QP z; physical cost = QP cost / STEPMPC_LMPC_COST_SCALE */
 #define STEPMPC_LMPC_COST_SCALE 4.281687710884108e-05
 #define STEPMPC_LMPC_Z_SCALE { \

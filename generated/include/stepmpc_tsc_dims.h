@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash c19a4f7726051d071fb800bea7b69595908378b1e8308a2dd0499ef4bcfabce6. */
+ * Input hash 57bf69ef05a8bc849c6dbfb1e6bc16def20396b686c2f9a415a12c2918540276. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 

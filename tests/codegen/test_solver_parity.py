@@ -32,15 +32,20 @@ def test_embedded_equals_osqp_python(solved):
         assert np.max(np.abs(z - z_py)) <= 1e-6
 
 
-# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-6 (on
-# the equilibrated QP) over these 200 problems, measured 2026-12-16: CoM positions <= 3.3e-5 m,
-# steps <= 1.4e-5 m, angular rates <= 8.6e-4 rad/s, forces <= 0.2 N, objective <= 1.8e-6 relative.
-# The bounds below sit above these and fail if the solver gets worse.
-OBJECTIVE_REL_MAX = 1e-5
-COM_POSITION_M_MAX = 1e-4
-STATE_MAX = 5e-3
-STEP_M_MAX, STEP_M_MEDIAN = 5e-4, 1e-5
-FORCE_N_MAX = 0.5
+# Accuracy OSQP reaches against the exact optimum at the configured eps_abs = eps_rel = 1e-5 (on
+# the equilibrated QP; config/lmpc.toml: the loosest eps the closed loop loses nothing at) over
+# these 200 problems, measured 2026-12-16: CoM positions <= 3.0e-4 m, steps <= 7.2e-4 m (median
+# 2.8e-5), angular rates <= 9.3e-3 rad/s, forces <= 1.8 N, objective <= 2.9e-5 relative; at the
+# earlier eps 1e-6 these were 3.3e-5 m, 1.4e-5 m (2.4e-6), 8.6e-4 rad/s, 0.2 N, 1.8e-6. The bounds
+# below sit about 3 times above them and fail if the solver gets worse.
+OBJECTIVE_REL_MAX = 1e-4
+COM_POSITION_M_MAX = 1e-3
+STATE_MAX = 3e-2
+STEP_M_MAX, STEP_M_MEDIAN = 2e-3, 1e-4
+FORCE_N_MAX = 5.0
+# OSQP's primal residual in the constraints' own units (m, m/s, rad/s, N): at most 5.0e-4 in the
+# dynamics and step jumps at eps 1e-5 (2-3e-5 at 1e-6).
+CONSTRAINT_TOL = 2e-3
 
 
 def test_embedded_vs_proxsuite(solved, functions, config):
@@ -73,7 +78,7 @@ def _plan(p, sol, horizon):
 def test_constraints_hold(solved, solver, config):
     cfg = config.lmpc
     n = cfg.horizon
-    tol = 1e-4  # OSQP primal residual at eps_abs = eps_rel = 1e-6, in the constraints' units
+    tol = CONSTRAINT_TOL
     for p, sol, *_ in solved:
         par = _plan(p, sol, n)
         a, b, d = solver.srb_discrete(par["x_t"], par["u_t"], float(par["ts"][0]))
@@ -136,5 +141,5 @@ def test_two_steps_in_horizon(problems, solver):
     sol = solver.solve(two[0])
     k1, k2 = np.flatnonzero(two[0].eta)
     np.testing.assert_allclose(sol.step2, two[0].x_t[12:15] + sol.delta_c_2)
-    np.testing.assert_allclose(sol.x[k1 + 1][12:15], sol.step1, atol=1e-4)
-    np.testing.assert_allclose(sol.x[k2 + 1][12:15], sol.step2, atol=1e-4)
+    np.testing.assert_allclose(sol.x[k1 + 1][12:15], sol.step1, atol=CONSTRAINT_TOL)
+    np.testing.assert_allclose(sol.x[k2 + 1][12:15], sol.step2, atol=CONSTRAINT_TOL)

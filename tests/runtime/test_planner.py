@@ -148,8 +148,10 @@ def test_the_worker_thread_solves_the_plan_the_tick_would(planner, robot_model):
         finished = _wait_for(worker)
         assert worker.poll() is None and worker.idle  # handed back once
         assert finished.tag == (1.0, "right") and finished.error is None and finished.solve_us > 0
-        np.testing.assert_allclose(finished.solution.x, inline.x, atol=1e-4)
-        np.testing.assert_allclose(finished.solution.step1, inline.step1, atol=1e-4)
+        # Two solves of one problem, from different warm starts, agree to the solver's accuracy (OSQP
+        # at eps 1e-5, config/lmpc.toml): about 5e-4 m/s here, in the planned CoM velocity.
+        np.testing.assert_allclose(finished.solution.x, inline.x, atol=2e-3)
+        np.testing.assert_allclose(finished.solution.step1, inline.step1, atol=2e-3)
         # A bad problem is handed back as its error, not lost in the thread.
         params.x_t[0] = np.nan
         assert worker.submit(params, tag=None)
