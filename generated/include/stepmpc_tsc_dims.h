@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 57bf69ef05a8bc849c6dbfb1e6bc16def20396b686c2f9a415a12c2918540276. */
+ * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
@@ -20,7 +20,7 @@
     144.0, 68.0, 34.0, 34.0, 34.0, 55.0, \
 }
 /* stepmpc.config.tsc.generated_settings_digest of the settings this was generated from */
-#define STEPMPC_TSC_SETTINGS_DIGEST "e9daceda141ee5a66d78586c6ee75cf78f895676be15509eaa969fe86731f413"
+#define STEPMPC_TSC_SETTINGS_DIGEST "fe86d0781d124dee6f2b552b015aa29f0804176f3dd3266cbf4861c7355e832e"
 
 /* Offsets into the parameter vector p (stepmpc/tsc_abi.py) */
 #define STEPMPC_TSC_P_COM_POSITION 0  /* (3,) */
