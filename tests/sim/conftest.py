@@ -27,17 +27,32 @@ def stand_command(config, packet) -> JointCommand:
                         kd=np.full(n, STAND_KD))
 
 
+def corrupted_frame(rng: np.random.Generator, good: bytes) -> bytes:
+    """`good` as a link might corrupt it: random bytes instead, 1 to 8 bit flips, or cut short
+    (and then maybe extended). Its checksum never matches (but by a 2**-32 chance)."""
+    way = rng.integers(3)
+    if way == 0:
+        return rng.bytes(int(rng.integers(0, 2 * len(good))))
+    if way == 1:
+        flipped = bytearray(good)
+        for bit in rng.choice(8 * len(good), size=int(rng.integers(1, 9)), replace=False):
+            flipped[bit // 8] ^= 1 << (bit % 8)
+        return bytes(flipped)
+    return good[:int(rng.integers(0, len(good)))] + rng.bytes(int(rng.integers(0, 9)))
+
+
 class SimProcess:
     """`stepmpc sim` in a subprocess and a HardwareClient connected to it (or to `via`, a router)."""
 
-    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None):
+    def __init__(self, config_dir: Path, scenario: str, *args: str, tools: bool = True, via: str | None = None,
+                 **popen_options):
         self.endpoint = free_tcp_endpoint()
         self.config = load_config(config_dir)
         cmd = [sys.executable, "-m", "stepmpc.app.cli", "--config", str(config_dir), "sim", "--scenario", scenario,
                "--listen", self.endpoint, *args]
         # cwd: a default session log lands in the test's directory, not the repository.
         self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                        cwd=config_dir.parent)
+                                        cwd=config_dir.parent, **popen_options)
         self.client = HardwareClient(self.config.hardware.link, connect=[via or self.endpoint], tools=tools)
 
     def stand_until(self, packet, seq: int):
@@ -48,10 +63,11 @@ class SimProcess:
             packet = self.client.next_packet()
         return packet
 
-    def finish(self, timeout: float = 60.0) -> dict:
-        """Wait for the emulator to end; its outcome (the last stdout line, JSON)."""
+    def finish(self, timeout: float = 60.0, returncode: int = 0) -> dict:
+        """Wait for the emulator to end (with exit code `returncode`); its outcome (the last
+        stdout line, JSON)."""
         out, err = self.process.communicate(timeout=timeout)
-        assert self.process.returncode == 0, err
+        assert self.process.returncode == returncode, err
         return json.loads(out.strip().splitlines()[-1])
 
     def close(self) -> None:

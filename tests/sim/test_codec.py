@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from stepmpc.messages import (HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket, decode,
-                              encode, wire_size)
+from stepmpc.messages import (CHECKSUM, HEADER, KINDS, SCHEMA_VERSION, JointCommand, MessageError, SensorPacket,
+                              decode, encode, seal, wire_size)
+
+from .conftest import corrupted_frame
 
 
 def test_every_message_round_trips():
@@ -29,16 +31,62 @@ def _reason(kind, data, robot_id=None):
     return err.value.reason
 
 
+def _resealed(frame: bytes) -> bytes:
+    """`frame` with its checksum recomputed after an edit (a forged frame, not a corrupted one)."""
+    return seal(frame[:-CHECKSUM.size])
+
+
 def test_malformed_packets_are_refused_with_their_reason():
     good = encode(JointCommand(seq=3), robot_id=1)
     wrong_version = good[:4] + (SCHEMA_VERSION + 1).to_bytes(2, "little") + good[6:]
     nan = bytearray(good)
     nan[HEADER.size:HEADER.size + 8] = np.float64(np.nan).tobytes()  # tau_ff[0]
     assert _reason(JointCommand, wrong_version) == "version"
-    assert _reason(JointCommand, good[:-8]) == "size"
+    assert _reason(JointCommand, _resealed(good[:-8])) == "size"
     assert _reason(JointCommand, good[:10]) == "size"
-    assert _reason(JointCommand, bytes(nan)) == "non_finite"
+    assert _reason(JointCommand, bytes(nan)) == "checksum"
+    assert _reason(JointCommand, _resealed(bytes(nan))) == "non_finite"
     assert _reason(JointCommand, b"XXXX" + good[4:]) == "magic"
     assert _reason(JointCommand, good, robot_id=2) == "robot_id"
     assert _reason(SensorPacket, good) == "kind"
     assert issubclass(MessageError, ValueError)
+
+
+def test_every_single_bit_flip_is_caught_by_the_checksum():
+    # The defect: a payload bit flip went through (a seq's high bit locked the controller out).
+    good = encode(JointCommand(seq=3), robot_id=1)
+    for bit in range(8 * len(good)):
+        flipped = bytearray(good)
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        assert _reason(JointCommand, bytes(flipped), robot_id=1) in ("magic", "version", "checksum")
+
+
+def test_seeded_fuzz_over_every_kind_never_yields_anything_but_a_message_or_a_refusal():
+    # Bounded (a fixed number of frames per kind, one seed): corrupted frames, and re-sealed ones
+    # (a valid checksum: forged, not corrupted) with random bytes in the header after the version
+    # or in the payload. A frame decodes to its kind with finite values or is refused with a
+    # MessageError, no other exception; a forged one is checked past the checksum.
+    rng = np.random.default_rng(2026)
+    reasons = set()
+    for kind in KINDS:
+        good = encode(kind(seq=7), robot_id=3)
+        for _ in range(400):
+            forged = bool(rng.integers(2))
+            if forged:
+                body = bytearray(good[:-CHECKSUM.size])
+                start = 6 if rng.integers(2) else HEADER.size
+                for index in rng.integers(start, len(body), size=int(rng.integers(1, 4))):
+                    body[index] = int(rng.integers(256))
+                data = seal(bytes(body))
+            else:
+                data = corrupted_frame(rng, good)
+            try:
+                msg = decode(kind, data, robot_id=3)
+            except MessageError as err:
+                reasons.add(err.reason)
+                assert not forged or err.reason not in ("magic", "version", "checksum")
+                continue
+            assert isinstance(msg, kind) and forged  # only a forged frame can be well-formed
+            for value in vars(msg).values():
+                assert np.all(np.isfinite(value))
+    assert {"magic", "checksum", "kind", "robot_id", "size", "non_finite"} <= reasons
