@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 646aa874563ae87beca416282518ec62b33fae4c781bf28d25a92536cabd918c. */
+ * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
@@ -11,7 +11,7 @@
 #define STEPMPC_LMPC_NC 266         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
 #define STEPMPC_LMPC_NNZ_A 1476
-#define STEPMPC_LMPC_RHO 0.1  /* OSQP's configured initial rho */
+#define STEPMPC_LMPC_RHO 3e-05  /* OSQP's configured initial rho */
 /* Physical z = STEPMPC_LMPC_Z_SCALE * QP z; physical cost = QP cost / STEPMPC_LMPC_COST_SCALE */
 #define STEPMPC_LMPC_COST_SCALE 4.281687710884108e-05
 #define STEPMPC_LMPC_Z_SCALE { \

@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 646aa874563ae87beca416282518ec62b33fae4c781bf28d25a92536cabd918c. */
+ * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
