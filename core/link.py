@@ -19,15 +19,20 @@ Key expressions (ROBOT is the robot id of [link]):
                                                          its seq: the hardware tick it holds from (0: at once)
     stepmpc/ROBOT/tools/ground_truth  emulator -> tools  GroundTruth, at the telemetry rate: tools, visualisation
                                                          only; a controller must never subscribe
+    stepmpc/ROBOT/tools/estimate_plan runtime -> tools   EstimateAndPlan, at the telemetry rate: the runtime's
+                                                         estimate and plan for tools (the live view); the
+                                                         hardware routes it, never reads it
 
 Networked robot: with [link] `certificates = "DIR"` (made by `stepmpc link certs DIR`,
 `stepmpc.link_certs`) every endpoint is `tls/HOST:PORT` and both ends present a certificate that
 the link's own authority signed (mutual TLS; Zenoh's `transport/link/tls`, no other protocol
 accepted): a peer without one cannot connect. The hardware side also runs Zenoh's access
 control (`hardware_access_control`), default deny: only the runtime's identity may put on the
-command and arm keys, the runtime and the observer (tools) may subscribe to what the hardware
-publishes, nothing else passes. Without `certificates` (the default) the link is plain tcp on
-loopback.
+command and arm keys (and estimate_plan), the runtime and the observer (tools) may subscribe to
+what the hardware publishes (and estimate_plan), nothing else passes. Without `certificates` (the
+default) the link is plain tcp on loopback. Zenoh peers do not route between peers: a tool that
+wants the runtime's estimate_plan connects to the hardware in client mode (the hardware's peer
+routes for its clients; `stepmpc live` does).
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ class Keys:
     oracle: str
     velocity: str
     ground_truth: str
+    estimate_plan: str
 
 
 def keys(robot_id: int) -> Keys:
@@ -57,7 +63,7 @@ def keys(robot_id: int) -> Keys:
     prefix = f"stepmpc/{robot_id}"
     return Keys(sensor=f"{prefix}/hw/sensor", command=f"{prefix}/hw/command", arm=f"{prefix}/hw/arm",
                 status=f"{prefix}/hw/status", oracle=f"{prefix}/hw/oracle", velocity=f"{prefix}/cmd/velocity",
-                ground_truth=f"{prefix}/tools/ground_truth")
+                ground_truth=f"{prefix}/tools/ground_truth", estimate_plan=f"{prefix}/tools/estimate_plan")
 
 
 def tls_settings(link, identity: str) -> dict[str, Any] | None:
@@ -83,14 +89,15 @@ def tls_settings(link, identity: str) -> dict[str, Any] | None:
 
 def hardware_access_control(robot_id: int) -> dict[str, Any]:
     """Zenoh's `access_control` settings of the hardware side (with certificates): default deny;
-    the runtime's identity may put on the command and arm keys (and is told of their
-    subscribers); the runtime and the observer may subscribe to, and receive, what the hardware
-    publishes. Identities are the certificates' common names (`link_certs.IDENTITIES`)."""
+    the runtime's identity may put on the command and arm keys and on its estimate-and-plan key
+    for tools (and is told of their subscribers); the runtime and the observer may subscribe to,
+    and receive, what the hardware publishes and routes. Identities are the certificates' common
+    names (`link_certs.IDENTITIES`)."""
     from .link_certs import IDENTITIES
 
     k = keys(robot_id)
-    commands = [k.command, k.arm]
-    published = [k.sensor, k.status, k.oracle, k.velocity, k.ground_truth]
+    commands = [k.command, k.arm, k.estimate_plan]  # what the runtime may put
+    published = [k.sensor, k.status, k.oracle, k.velocity, k.ground_truth, k.estimate_plan]
     rules = [
         {"id": "command", "permission": "allow", "flows": ["ingress"], "messages": ["put"], "key_exprs": commands},
         {"id": "command_subscribers", "permission": "allow", "flows": ["egress"], "messages": ["declare_subscriber"],
@@ -197,15 +204,17 @@ def free_endpoint(link, host: str = "127.0.0.1") -> str:
 
 
 class Publisher:
-    """Publishes messages of one kind on one key, encoded for one robot."""
+    """Publishes messages of one kind on one key, encoded for one robot. `drop_when_congested`:
+    a put that finds the link congested drops the message rather than waiting (telemetry for
+    tools, which must never hold up the publisher)."""
 
-    def __init__(self, session: zenoh.Session, key: str, robot_id: int):
+    def __init__(self, session: zenoh.Session, key: str, robot_id: int, drop_when_congested: bool = False):
         from .messages import encode
 
         self._encode = encode
         self.robot_id = robot_id
-        self._publisher = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
-                                                    express=True)
+        congestion = zenoh.CongestionControl.DROP if drop_when_congested else zenoh.CongestionControl.BLOCK
+        self._publisher = session.declare_publisher(key, congestion_control=congestion, express=True)
 
     def put(self, msg) -> None:
         self._publisher.put(self._encode(msg, self.robot_id))
@@ -283,6 +292,8 @@ class HardwareClient:
         self.rejected_messages = 0  # velocity commands that could not be decoded
         self.command = Publisher(self.session, self.keys.command, self.robot_id)
         self.arm_pub = Publisher(self.session, self.keys.arm, self.robot_id)
+        self.estimate_plan_pub = Publisher(self.session, self.keys.estimate_plan, self.robot_id,
+                                           drop_when_congested=True)
         self._subs = [subscribe(self.session, self.keys.sensor, lambda d: self._inbox.put((SensorPacket, d))),
                       subscribe(self.session, self.keys.velocity, lambda d: self._inbox.put((VelocityCommand, d)))]
         if tools:  # a controller acts on its sensor packets; decoding these would only cost it time
@@ -356,9 +367,14 @@ class HardwareClient:
     def send(self, command) -> None:
         self.command.put(command)
 
+    def publish_estimate_plan(self, msg) -> None:
+        """Put the runtime's EstimateAndPlan for tools (dropped, not waited for, when congested)."""
+        self.estimate_plan_pub.put(msg)
+
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
         self.command.undeclare()
         self.arm_pub.undeclare()
+        self.estimate_plan_pub.undeclare()
         self.session.close()

@@ -165,6 +165,29 @@ class EmulatorStatus:
     fall_time: float = -1.0  # s, -1 while standing
 
 
+@dataclass
+class EstimateAndPlan:
+    """The runtime's view of the robot, for tools and visualisation only (the live view): its
+    estimate and its stepping plan, at the telemetry rate, after the tick's command is out. World
+    frame; the base is the torso link frame (as `stepmpc.model`). The hardware never reads it."""
+
+    seq: int = 0  # the sensor packet (hardware tick) it answered
+    hw_time: float = 0.0  # that packet's hardware time, s
+    base_position: np.ndarray = _zeros(3)  # m, estimated
+    base_quat_xyzw: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))  # base -> world
+    joint_position: np.ndarray = _zeros()  # rad, as the controller used them
+    com_position: np.ndarray = _zeros(3)  # whole-body CoM, m, estimated
+    com_velocity: np.ndarray = _zeros(3)  # m/s, estimated
+    capture_point: np.ndarray = _zeros(3)  # xi = c + c_dot / omega (m; omega from the nominal CoM height),
+    # at the height of the lower estimated sole
+    stance_side: int = -1  # the gait's stance foot: 0 left, 1 right, -1 standing
+    has_step_target: bool = False  # step_target holds a step (walking, or kept from the last walking tick)
+    step_target: np.ndarray = _zeros(3)  # the swing foot's planned landing point (sole), m
+    has_plan: bool = False  # plan_steps holds the LMPC's plan (none with the capture-point strategies)
+    plan_time: float = 0.0  # the plan's start, s
+    plan_steps: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # its next two steps, m
+
+
 # ---------------------------------------------------------------------------- wire codec
 SCHEMA_VERSION = 2  # 2: the CRC-32 trailer, EmulatorStatus's refusal counts
 MAGIC = b"SMPC"
@@ -172,7 +195,7 @@ HEADER = struct.Struct("<4sHHHHIqd")
 CHECKSUM = struct.Struct("<I")  # the trailer: CRC-32 of the header and payload
 # Message kind numbers on the wire; never renumber (add new kinds at the end).
 KINDS: dict[type, int] = {SensorPacket: 1, JointCommand: 2, VelocityCommand: 3, GroundTruth: 4,
-                          OracleState: 5, ArmRequest: 6, EmulatorStatus: 7}
+                          OracleState: 5, ArmRequest: 6, EmulatorStatus: 7, EstimateAndPlan: 8}
 _HEADER_FIELDS = ("seq", "hw_time")
 
 

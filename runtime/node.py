@@ -28,6 +28,12 @@ without this node asking ("disarmed by the hardware": an operator, or anyone on 
 when it disarms as unhealthy ("unhealthy"); and writes its log: per answered packet, the
 estimate and the compute times.
 
+Tools. On the link (`serve`), the node also puts its estimate and its LMPC plan (an
+EstimateAndPlan: estimated base pose and joints, CoM, capture point, stance side, the swing
+foot's target, the plan's next two steps) on the tools-only estimate_plan key at the telemetry
+rate, after the tick's command is out, dropped rather than waited for when the link is
+congested: `stepmpc live` draws it. The hardware routes it and never reads it.
+
 Realtime (`serve(realtime=True)`, `stepmpc runtime --realtime`): the process runs as
 `stepmpc.realtime` describes with `[hardware.realtime]`: the tick on SCHED_FIFO, Zenoh's threads
 one above, the controller's worker threads one below, the garbage collector between ticks
@@ -47,11 +53,12 @@ from typing import Callable
 import numpy as np
 
 from stepmpc.hardware import Hardware
-from stepmpc.messages import ArmAction, DriveMode, MessageError, VelocityCommand
+from stepmpc.messages import ArmAction, DriveMode, EstimateAndPlan, MessageError, VelocityCommand
 from stepmpc.model import SIDES
 from stepmpc.realtime import RealtimeProcess
 
 from .controller import Controller
+from .stepping import capture_point
 
 APPLY_SLACK_TICKS = 2  # ticks beyond the latency a sent command may take to show as applied
 
@@ -78,14 +85,19 @@ class RuntimeNode:
     `stepmpc.hardware`); `lmpc_thread`, `lmpc_library`, `tsc_library` as `Controller`'s;
     `realtime`: the process's realtime settings, already started (None: none; see `serve`);
     `idle_timeout`, `first_packet_timeout` (s): the silences that end it (module text); `say(line)`
-    tells the operator what the node noticed (default: on stderr)."""
+    tells the operator what the node noticed (default: on stderr); `publish_estimate_plan(msg)`,
+    if given, gets an EstimateAndPlan at the telemetry rate (every packet whose seq is a multiple
+    of `ticks_per_telemetry`), after that packet's answer is out (the live view; module text)."""
 
     def __init__(self, config, strategy: str, hardware: Hardware,
                  velocity: Callable[[float], VelocityCommand] | None = None,
                  idle_timeout: float = 3.0, max_consecutive_failures: int = 50, lmpc_thread: bool = False,
                  lmpc_library=None, tsc_library=None, realtime: RealtimeProcess | None = None,
-                 first_packet_timeout: float = 30.0, say: Callable[[str], None] | None = None):
+                 first_packet_timeout: float = 30.0, say: Callable[[str], None] | None = None,
+                 publish_estimate_plan: Callable[[EstimateAndPlan], None] | None = None):
         self.config = config
+        self.publish_estimate_plan = publish_estimate_plan
+        self._ticks_per_telemetry = config.hardware.ticks_per_telemetry
         self.realtime = realtime
         with realtime.worker_threads() if realtime is not None else contextlib.nullcontext():
             self.controller = Controller(config, strategy, lmpc_thread, lmpc_library, tsc_library)
@@ -175,6 +187,8 @@ class RuntimeNode:
                 self._sent.append(command.seq)
             self.stats.answered += 1
             self._record(packet, tsc_failed)
+            if self.publish_estimate_plan is not None and packet.seq % self._ticks_per_telemetry == 0:
+                self.publish_estimate_plan(self.estimate_and_plan(packet))
             between_ticks()
         self.stats.end = "stopped"
 
@@ -221,6 +235,27 @@ class RuntimeNode:
             for name, value in (("time", planner.plan_time), ("com", plan.x[:, 0:3]), ("step1", plan.step1),
                                 ("step2", plan.step2)):
                 self.plans.setdefault(name, []).append(np.array(value, dtype=float))
+
+    def estimate_and_plan(self, packet) -> EstimateAndPlan:
+        """The controller's estimate and stepping plan after answering `packet` (see
+        EstimateAndPlan): what the log's estimate row and the latest plan row hold."""
+        controller = self.controller
+        state = controller.state
+        target = controller.step_target
+        stance = controller.gait.phase().stance
+        xi = capture_point(state.com, state.com_velocity, controller.supervisor.geometry.com_height)
+        msg = EstimateAndPlan(seq=packet.seq, hw_time=packet.hw_time, base_position=state.q[0:3],
+                              base_quat_xyzw=state.q[3:7], joint_position=state.q[7:], com_position=state.com,
+                              com_velocity=state.com_velocity,
+                              capture_point=np.array([xi[0], xi[1], min(sole[2] for sole in state.sole.values())]),
+                              stance_side=-1 if stance is None else SIDES.index(stance))
+        if target is not None:
+            msg.has_step_target, msg.step_target = True, target
+        planner = getattr(controller.stepping, "planner", None)  # the LMPC's; none for the capture point
+        if planner is not None and planner.plan is not None:
+            msg.has_plan, msg.plan_time = True, planner.plan_time
+            msg.plan_steps = np.stack([planner.plan.step1, planner.plan.step2])
+        return msg
 
     def log_arrays(self) -> dict[str, np.ndarray]:
         """The runtime's log streams (see `write_log`)."""
@@ -308,7 +343,8 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
         client = HardwareClient(config.hardware.link, connect)  # the first Zenoh session starts Zenoh's threads
     try:
         node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library,
-                           tsc_library=tsc_library, realtime=process)
+                           tsc_library=tsc_library, realtime=process,
+                           publish_estimate_plan=client.publish_estimate_plan)
     except BaseException:
         client.close()
         raise

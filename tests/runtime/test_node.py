@@ -148,3 +148,36 @@ def test_says_when_the_hardware_cannot_be_reached(config):
                                say=said.append))
     assert stats.end == "unreachable" and stats.answered == 0
     assert said == ["no sensor packet within 0.5 s: the hardware cannot be reached"]
+
+
+def test_publishes_its_estimate_and_plan_at_the_telemetry_rate(config):
+    """What the live view draws: at every telemetry tick, after the answer, the estimate the log
+    holds for that packet and the LMPC plan in use; nothing in between."""
+    from stepmpc.messages import EstimateAndPlan, decode, encode
+
+    published: list[EstimateAndPlan] = []
+    hardware = InProcessHardware(Emulator(config, "walk"), 1.6)  # walking from 1 s
+    node = RuntimeNode(config, "lmpc", hardware, publish_estimate_plan=published.append)
+    stats = run_to_end(node)
+    every = config.hardware.ticks_per_telemetry
+    seqs = [int(s) for s in node.rows["seq"]]
+    assert [m.seq for m in published] == [s for s in seqs if s % every == 0] and len(published) >= 75
+    assert stats.answered == len(seqs)
+    for msg in published:
+        row = seqs.index(msg.seq)
+        assert msg.hw_time == node.rows["hw_time"][row]
+        q = node.controller.model.configuration(msg.joint_position, msg.base_position, msg.base_quat_xyzw)
+        assert np.array_equal(q, node.rows["q"][row])
+        assert np.array_equal(msg.com_position, node.rows["com_position"][row])
+        assert msg.stance_side == node.rows["stance_side"][row]
+        if msg.has_step_target:
+            assert np.array_equal(msg.step_target, node.rows["step_target"][row])
+        assert decode(EstimateAndPlan, encode(msg, 3), 3).seq == msg.seq  # every one is finite, sendable
+    walking = [m for m in published if m.stance_side >= 0]
+    assert walking and all(m.has_step_target for m in walking)
+    planned = [m for m in published if m.has_plan]
+    assert planned, "no LMPC plan published while walking"
+    plan_times = list(node.plans["time"])
+    for msg in planned:  # the plan in use is one the log adopted, its steps as logged
+        i = plan_times.index(msg.plan_time)
+        assert np.array_equal(msg.plan_steps, np.stack([node.plans["step1"][i], node.plans["step2"][i]]))

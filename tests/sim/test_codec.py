@@ -90,3 +90,23 @@ def test_seeded_fuzz_over_every_kind_never_yields_anything_but_a_message_or_a_re
             for value in vars(msg).values():
                 assert np.all(np.isfinite(value))
     assert {"magic", "checksum", "kind", "robot_id", "size", "non_finite"} <= reasons
+
+
+def test_estimate_and_plan_fields_survive():
+    from stepmpc.messages import EstimateAndPlan
+
+    msg = EstimateAndPlan(seq=40, hw_time=0.08, base_position=np.array([0.1, -0.02, 0.93]),
+                          base_quat_xyzw=np.array([0.0, 0.0, 0.1, 0.995]), joint_position=np.linspace(-0.5, 0.5, 18),
+                          com_position=np.array([0.12, 0.0, 0.88]), com_velocity=np.array([0.3, -0.05, 0.0]),
+                          capture_point=np.array([0.21, -0.015, 0.0]), stance_side=1, has_step_target=True,
+                          step_target=np.array([0.35, 0.09, 0.0]), has_plan=True, plan_time=0.06,
+                          plan_steps=np.array([[0.35, 0.09, 0.0], [0.6, -0.09, 0.0]]))
+    back = decode(EstimateAndPlan, encode(msg, 2), 2)
+    for name in ("seq", "hw_time", "stance_side", "has_step_target", "has_plan", "plan_time"):
+        assert getattr(back, name) == getattr(msg, name), name
+    assert isinstance(back.has_plan, bool) and back.plan_steps.shape == (2, 3)
+    for name in ("base_position", "base_quat_xyzw", "joint_position", "com_position", "com_velocity", "capture_point",
+                 "step_target", "plan_steps"):
+        assert np.array_equal(getattr(back, name), getattr(msg, name)), name
+    msg.plan_steps[1, 0] = np.nan  # a plan that went wrong is refused, never drawn
+    assert _reason(EstimateAndPlan, encode(msg, 2)) == "non_finite"
