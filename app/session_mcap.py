@@ -264,16 +264,20 @@ def _scene_channels(out: _Channels, emulator_log, runtime_log, config) -> None:
 def decode_wire_rows(cls: type, data: list[bytes]) -> dict[str, np.ndarray]:
     """Many wire messages of class `cls` at once, as columns (one per field of `cls`, a row per
     message): what `stepmpc.messages.decode` gives one by one, with its checks (magic, version,
-    kind, size, finite values), in one pass."""
+    checksum, kind, size, finite values), in one pass."""
+    import zlib
+
     from stepmpc import messages
 
     header = [("magic", "S4"), ("version", "<u2"), ("kind", "<u2"), ("robot_id", "<u2"), ("reserved", "<u2"),
               ("size", "<u4"), ("seq", "<i8"), ("hw_time", "<f8")]
     payload = messages.payload_dtype(cls)
-    dtype = np.dtype(header + [(name, payload[name]) for name in payload.names])
+    dtype = np.dtype(header + [(name, payload[name]) for name in payload.names] + [("checksum", "<u4")])
     if any(len(d) != dtype.itemsize for d in data):
         raise messages.MessageError("size", f"a {cls.__name__} in the log is not {dtype.itemsize} bytes")
     table = np.frombuffer(b"".join(data), dtype)
+    if any(zlib.crc32(d[:-messages.CHECKSUM.size]) != checksum for d, checksum in zip(data, table["checksum"])):
+        raise messages.MessageError("checksum", f"a {cls.__name__} in the log does not match its CRC-32")
     if (np.any(table["magic"] != messages.MAGIC) or np.any(table["version"] != messages.SCHEMA_VERSION)
             or np.any(table["kind"] != messages.KINDS[cls])):
         raise messages.MessageError("kind", f"the log's {cls.__name__} channel holds other messages")
