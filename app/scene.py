@@ -146,8 +146,8 @@ class SceneTracker:
 
     def frame(self, truth, estimate: dict | None = None, plan: dict | None = None) -> SceneFrame:
         """`truth`: a GroundTruth (or anything with its fields); `estimate`: the runtime's estimate
-        row (q (25), step_target (3), stance_side), `plan`: the latest LMPC plan (com (N + 1, 3),
-        steps (2, 3)); both optional."""
+        row (q (25), step_target (3), stance_side), `plan`: the latest LMPC plan (steps (2, 3) and,
+        where known, com (N + 1, 3)); both optional."""
         q = self.model.configuration(truth.joint_position, truth.base_position, truth.base_quat_xyzw)
         links, soles = self.poser.poses(q)
         contact = np.asarray(truth.contact, float)
@@ -175,7 +175,7 @@ class SceneTracker:
                 swing = SIDES[1 - side]
                 frame.planned_step = Footstep(swing, target, _yaw(links[f"{swing}_foot"].quat_xyzw))
         if plan is not None:
-            frame.plan_com = np.asarray(plan["com"], float)
+            frame.plan_com = np.asarray(plan["com"], float) if "com" in plan else None
             frame.plan_steps = np.asarray(plan["steps"], float)
         return frame
 

@@ -7,11 +7,12 @@ browser (on another machine: forward the two ports). The scene is `stepmpc.app.s
 session's MCAP: the robot from the URDF's primitives posed each frame, the terrain, the feet, the
 footsteps, the capture point, the CoM path, the push.
 
-Live, the view runs in a process of its own, fed by the link's tools-only ground-truth key (the
-emulator publishes it at the telemetry rate anyway): it adds nothing to the emulator's or the
-runtime's tick. What only the runtime knows (its estimate and the LMPC plan) is not on the link,
-so the live view shows the ground truth; the replay of a session's MCAP shows both. Units SI;
-world frame x forward, y left, z up.
+Live, the view runs in a process of its own, fed by the link's tools-only keys: the ground truth
+(the emulator publishes it at the telemetry rate anyway) and the runtime's EstimateAndPlan (its
+estimated robot, the swing foot's target and the LMPC plan's next two steps, at the telemetry
+rate), drawn by the same code as the replay. The LMPC's planned CoM path is not on the link: the
+replay of a session's MCAP draws it, the live view does not. Units SI; world frame x forward,
+y left, z up.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from stepmpc.commandline import LIVE_WEB_PORT as WEB_PORT
 from stepmpc.commandline import live_view_url
 
 from .scene import COLORS as RGBA
-from .scene import FOOT_THICKNESS, FORCE_SCALE, PUSH_SCALE, SceneFrame, SessionScene, Shape
+from .scene import FOOT_THICKNESS, FORCE_SCALE, PUSH_SCALE, SceneFrame, SceneTracker, SessionScene, Shape
 
 TIMELINE = "hw_time"
 CAMERA_POSITION, CAMERA_TARGET = (2.5, 1.6, 1.0), (1.1, 0.0, 0.5)  # m, world: the first camera
@@ -73,31 +74,39 @@ def serve(name: str, web_port: int, grpc_port: int) -> str:
 
 
 class RerunScene:
-    """Logs a scene to the current Rerun recording: the static parts once, then frame by frame."""
+    """Logs a scene to the current Rerun recording: the static parts once (the estimated robot's
+    shapes with the first frame that has an estimate), then frame by frame."""
 
-    def __init__(self, shapes: list[Shape], terrain_mesh: tuple[np.ndarray, np.ndarray], foot,
-                 with_estimate: bool):
+    def __init__(self, shapes: list[Shape], terrain_mesh: tuple[np.ndarray, np.ndarray], foot):
         import rerun as rr
 
         self.rr = rr
         self.foot = foot
+        self.shapes = shapes
         vertices, triangles = terrain_mesh
         rr.log("world/terrain", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles.reshape(-1, 3),
                                           albedo_factor=RGBA["terrain"]), static=True)
-        for source in ("truth", "estimate") if with_estimate else ("truth",):
-            for shape in shapes:
-                path = f"world/{source}/{shape.link}"
-                if shape.kind == "box":
-                    rr.log(path, rr.Boxes3D(half_sizes=[0.5 * shape.size], centers=[shape.position],
-                                            quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)], colors=RGBA[source],
-                                            fill_mode="solid"), static=True)
-                else:
-                    rr.log(path, rr.Cylinders3D(lengths=[shape.length], radii=[shape.radius], centers=[shape.position],
-                                                quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)],
-                                                colors=RGBA[source], fill_mode="solid"), static=True)
+        self._log_shapes("truth")
+        self._estimate_drawn = False
+
+    def _log_shapes(self, source: str) -> None:
+        rr = self.rr
+        for shape in self.shapes:
+            path = f"world/{source}/{shape.link}"
+            if shape.kind == "box":
+                rr.log(path, rr.Boxes3D(half_sizes=[0.5 * shape.size], centers=[shape.position],
+                                        quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)], colors=RGBA[source],
+                                        fill_mode="solid"), static=True)
+            else:
+                rr.log(path, rr.Cylinders3D(lengths=[shape.length], radii=[shape.radius], centers=[shape.position],
+                                            quaternions=[rr.Quaternion(xyzw=shape.quat_xyzw)],
+                                            colors=RGBA[source], fill_mode="solid"), static=True)
 
     def log(self, frame: SceneFrame) -> None:
         rr = self.rr
+        if frame.estimate_links is not None and not self._estimate_drawn:
+            self._log_shapes("estimate")
+            self._estimate_drawn = True
         rr.set_time(TIMELINE, duration=frame.time)
         for source, links in (("truth", frame.truth_links), ("estimate", frame.estimate_links)):
             for name, pose in (links or {}).items():
@@ -119,6 +128,7 @@ class RerunScene:
         rr.log("world/com_path", rr.LineStrips3D([frame.com_trail], colors=RGBA["com"], radii=0.005))
         if frame.plan_com is not None:
             rr.log("world/plan/com", rr.LineStrips3D([frame.plan_com], colors=RGBA["plan"], radii=0.005))
+        if frame.plan_steps is not None:
             rr.log("world/plan/steps", rr.Points3D(frame.plan_steps, radii=0.025, colors=RGBA["plan"]))
         if frame.push is not None:
             point, force = frame.push
@@ -155,55 +165,109 @@ def run_view_command(args) -> int:
     with_estimate = session.runtime is not None and "estimate/q" in session.runtime
     scene = SessionScene(session.emulator.meta, config, with_estimate)
     url = serve(path.stem, args.web_port, args.grpc_port)
-    view = RerunScene(scene.shapes, scene.terrain_mesh, config.robot.foot, with_estimate)
+    view = RerunScene(scene.shapes, scene.terrain_mesh, config.robot.foot)
     for frame in scene.frames(session.emulator, session.runtime):
         view.log(frame)
     return _wait_forever(url)
 
 
+STALE_ESTIMATE_S = 0.5  # s of hardware time after which the runtime's last estimate is no longer drawn
+
+
+class LiveFeed:
+    """The scene as the link shows it: the emulator's ground truth (tools-only key, telemetry rate)
+    and the runtime's EstimateAndPlan (estimate_plan key), as SceneFrames. Zenoh's thread only
+    decodes them into a queue; `next_frame` turns them into frames in the caller's thread. The
+    session must reach the runtime's key through the hardware: a client of the hardware's peer."""
+
+    def __init__(self, session, robot_id: int, tracker: SceneTracker):
+        from stepmpc.link import keys, subscribe
+        from stepmpc.messages import EstimateAndPlan, GroundTruth, decode
+
+        self.tracker = tracker
+        self._estimate: EstimateAndPlan | None = None
+        self._inbox: queue.Queue = queue.Queue()  # GroundTruth and EstimateAndPlan, as they arrived
+
+        def keep(kind: type, data: bytes) -> None:
+            try:
+                self._inbox.put(decode(kind, data, robot_id))
+            except ValueError:
+                pass
+
+        k = keys(robot_id)
+        self._subscribers = [subscribe(session, k.ground_truth, lambda data: keep(GroundTruth, data)),
+                             subscribe(session, k.estimate_plan, lambda data: keep(EstimateAndPlan, data))]
+        self._GroundTruth = GroundTruth
+
+    def _next_truth(self, timeout: float | None):
+        """The next ground truth in the queue, the runtime's messages before it kept (the newest);
+        None when none came within `timeout` s (None: do not wait)."""
+        while True:
+            try:
+                msg = self._inbox.get(timeout=timeout) if timeout is not None else self._inbox.get_nowait()
+            except queue.Empty:
+                return None
+            if isinstance(msg, self._GroundTruth):
+                return msg
+            self._estimate = msg
+
+    def _frame(self, truth) -> SceneFrame:
+        estimate = self._estimate
+        if estimate is None or estimate.hw_time < truth.hw_time - STALE_ESTIMATE_S:
+            return self.tracker.frame(truth)
+        row = {"q": self.tracker.model.configuration(estimate.joint_position, estimate.base_position,
+                                                      estimate.base_quat_xyzw),
+               "step_target": estimate.step_target if estimate.has_step_target else np.full(3, np.nan),
+               "stance_side": estimate.stance_side}
+        return self.tracker.frame(truth, row, {"steps": estimate.plan_steps} if estimate.has_plan else None)
+
+    def next_frame(self, timeout: float) -> SceneFrame | None:
+        """The frame of the newest ground truth (waiting up to `timeout` s for one), with the newest
+        estimate and plan of the runtime, if one came in the last STALE_ESTIMATE_S; None when no
+        ground truth came. Frames queued behind it are passed through the tracker (their touchdowns
+        kept), not returned: a live view draws the present."""
+        truth = self._next_truth(timeout)
+        if truth is None:
+            return None
+        while (newer := self._next_truth(None)) is not None:
+            self._frame(truth)
+            truth = newer
+        return self._frame(truth)
+
+    def close(self) -> None:
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+
+
 def run_live_command(args) -> int:
-    """Serve the view and feed it the ground truth of the emulator at `args.connect` until the
-    emulator goes quiet for good (Ctrl-C or SIGTERM stops it)."""
+    """Serve the view and feed it the ground truth of the emulator at `args.connect`, and the
+    runtime's estimate and plan routed by it, until Ctrl-C or SIGTERM."""
     import signal
 
     from stepmpc.config import load_config
     from stepmpc.config.scenario import load_scenario
-    from stepmpc.link import keys, open_session, subscribe
-    from stepmpc.messages import GroundTruth, decode
+    from stepmpc.link import open_session
     from stepmpc.model import RobotModel
 
-    from .scene import SceneTracker, terrain_mesh
+    from .scene import terrain_mesh
 
     config = load_config(args.config)
     scenario = load_scenario(args.scenario, args.config)
     tracker = SceneTracker(RobotModel(config.robot), scenario.terrain)
     url = serve("live", args.web_port, args.grpc_port)
-    view = RerunScene(tracker.poser.shapes(), terrain_mesh(scenario.terrain), config.robot.foot, False)
-    robot_id = config.hardware.link.robot_id
-    inbox: queue.Queue = queue.Queue()
-
-    def keep(data: bytes) -> None:  # Zenoh's thread: decode only, the drawing is this process's main loop
-        try:
-            inbox.put(decode(GroundTruth, data, robot_id))
-        except ValueError:
-            pass
-
+    view = RerunScene(tracker.poser.shapes(), terrain_mesh(scenario.terrain), config.robot.foot)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # stopped by the session: as Ctrl-C
-    session = open_session("peer", (), [args.connect])
-    subscriber = subscribe(session, keys(robot_id).ground_truth, keep)
+    # A client of the emulator's peer: Zenoh peers do not route between peers, a peer does for its clients.
+    session = open_session("client", (), [args.connect])
+    feed = LiveFeed(session, config.hardware.link.robot_id, tracker)
     print(f"live view: {url}", flush=True)
     try:
         while True:
-            try:
-                truth = inbox.get(timeout=0.5)  # a timeout: a signal is handled while nothing comes
-            except queue.Empty:
-                continue
-            while not inbox.empty():  # behind: draw the newest, keep the touchdowns of those skipped
-                tracker.frame(truth)
-                truth = inbox.get_nowait()
-            view.log(tracker.frame(truth))
+            frame = feed.next_frame(timeout=0.5)  # a timeout: a signal is handled while nothing comes
+            if frame is not None:
+                view.log(frame)
     except KeyboardInterrupt:
         return 0
     finally:
-        subscriber.undeclare()
+        feed.close()
         session.close()
