@@ -88,11 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         parser.add_argument("--sim-duration", type=_positive_float, default=default_duration, metavar="S",
                             help="simulated seconds per session (default: " + (duration_default_text or (
                                 f"{default_duration:g}" if default_duration else "the scenario's")) + ")")
-        parser.add_argument("--processes", type=int, default=None, metavar="N",
-                            help="sessions in parallel on the local Dask cluster (default: one per core)")
-        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                            help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://HOST:8786) "
-                                 "instead of a local one; its workers need this code and config")
+        _cluster_arguments(parser)
         parser.add_argument("--no-clips", action="store_true", help="skip the GIF clips")
         parser.add_argument("--quiet", action="store_true", help="no progress display")
 
@@ -143,11 +139,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="each fault at its first N levels, mildest first (default 3: all)")
     faults.add_argument("--seeds", type=_int_list, default=(0,), metavar="LIST", help="comma-separated (default 0)")
     faults.add_argument("--controller", choices=STRATEGIES, default="lmpc", help="stepping strategy (default lmpc)")
-    faults.add_argument("--processes", type=int, default=None, metavar="N",
-                        help="sessions in parallel (default: one per core)")
-    faults.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://HOST:8786) "
-                             "instead of a local one; its workers need this code and config")
+    _cluster_arguments(faults)
     faults.add_argument("--quiet", action="store_true", help="no progress display")
     faults.set_defaults(func=run_faults_command)
 
@@ -156,6 +148,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     report.add_argument("--out", metavar="FILE", default=None, help="report file (default: REPORT.md in the "
                         "first directory's parent)")
     report.set_defaults(func=run_report_command)
+
+
+def _cluster_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where a campaign's sessions run (experiments/campaign.py)."""
+    parser.add_argument("--processes", type=int, default=None, metavar="N",
+                        help="sessions in parallel on the local Dask cluster (default: one per core)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://HOST:8786) "
+                             "instead of a local one; its workers need this code and config")
 
 
 def _check_processes(args) -> None:
