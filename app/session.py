@@ -153,6 +153,11 @@ def _failed(ending: dict) -> bool:
     return ending["exit_code"] != 0
 
 
+def _how_it_ended(ending: dict) -> str:
+    """`ending`'s signal ("signal SIGKILL") or exit code ("exit code 1"), for one line."""
+    return f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
+
+
 def _sim_outcome(sim_output: Path) -> dict:
     """The emulator's closing JSON line (its outcome, `wall_time_s` from arming to the end, and
     in realtime its `scheduling`); {} when it left none."""
@@ -182,8 +187,9 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     from .summary import summarize, write_summary
 
     config = load_config(config_dir)
-    sim_overrides = active_overrides() + list(sim_overrides)
-    load_config(config_dir, sim_overrides)  # refuse a bad --sim-set before starting anything
+    sim_overrides = list(sim_overrides)
+    sim_config = active_overrides() + sim_overrides  # the emulator's: the session's, then its own
+    load_config(config_dir, sim_config)  # refuse a bad --sim-set before starting anything
     loaded = load_scenario(scenario, config_dir)  # refuse a bad scenario before starting anything
     check_seed(seed)
     if duration is not None and not duration > 0:
@@ -220,7 +226,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     with (open(out / "sim.out", "w") as sim_out, open(out / "sim.err", "w") as sim_err,
           open(out / "runtime.out", "w") as runtime_out, open(out / "runtime.err", "w") as runtime_err):
         sim = subprocess.Popen(_stepmpc(config_dir, *sim_args), stdout=sim_out, stderr=sim_err,
-                               env={**os.environ, OVERRIDES_ENV: json.dumps(sim_overrides)})
+                               env={**os.environ, OVERRIDES_ENV: json.dumps(sim_config)})
         if on_link is not None:
             on_link(endpoint)
         runtime = subprocess.Popen(_stepmpc(config_dir, *runtime_args), stdout=runtime_out, stderr=runtime_err)
@@ -255,8 +261,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
         if interrupted:
             raise KeyboardInterrupt
         sim_end = processes["sim"]
-        how = f"signal {sim_end['signal']}" if sim_end["signal"] else f"exit code {sim_end['exit_code']}"
-        raise SessionError(f"the emulator left no log ({how}; its last words: {sim_end['last_words']}); see "
+        raise SessionError(f"the emulator left no log ({_how_it_ended(sim_end)}; its last words: "
+                           f"{sim_end['last_words']}); see "
                            f"{out / 'sim.err'} and {out / 'summary.json'}")
     runtime_log = None
     if (out / "runtime.npz").exists():
@@ -268,8 +274,8 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     sim_outcome = _sim_outcome(out / "sim.out")
     summary = summarize(emulator_log, runtime_log, controller, sim_outcome.get("wall_time_s") or wall, config)
     summary.update(ended)
-    if sim_overrides != active_overrides():
-        summary["sim_overrides"] = sim_overrides[len(active_overrides()):]
+    if sim_overrides:
+        summary["sim_overrides"] = sim_overrides
     if realtime:  # what each process got of [hardware.realtime] (a refused priority runs unprivileged)
         runtime_meta = json.loads(str(runtime_log["meta"])) if runtime_log is not None else {}
         summary["scheduling"] = {"emulator": sim_outcome.get("scheduling"), "runtime": runtime_meta.get("scheduling")}
@@ -298,9 +304,8 @@ def run_session_command(args) -> int:
         print(json.dumps(summary, indent=2), flush=True)
         for name, ending in summary["processes"].items():
             if _failed(ending):
-                how = f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
-                print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed ({how}; its last "
-                      f"words: {ending['last_words']})", file=sys.stderr)
+                print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed "
+                      f"({_how_it_ended(ending)}; its last words: {ending['last_words']})", file=sys.stderr)
         if live:
             live.hold()
     return 0 if summary["survived"] and not summary["process_failed"] else 1

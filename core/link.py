@@ -184,17 +184,21 @@ def hardware_session(link, listen: Sequence[str] | None = None, connect: Sequenc
                         None if tls is None else hardware_access_control(link.robot_id))
 
 
+def _connecting_session(link, identity: str, connect: Sequence[str] | None) -> zenoh.Session:
+    """A session that connects (to [link] connect, or `connect`) as `identity` (`tls_settings`)."""
+    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency,
+                        tls_settings(link, identity))
+
+
 def runtime_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
     """The runtime side's session from a [link] config: connects (override with `connect`)."""
-    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency,
-                        tls_settings(link, "runtime"))
+    return _connecting_session(link, "runtime", connect)
 
 
 def observer_session(link, connect: Sequence[str] | None = None) -> zenoh.Session:
     """A tool's session (progress display, viewer) from a [link] config: connects as the runtime
     does, with the observer's identity (it may subscribe, not command)."""
-    return open_session(link.mode, (), link.connect if connect is None else connect, link.low_latency,
-                        tls_settings(link, "observer"))
+    return _connecting_session(link, "observer", connect)
 
 
 def free_endpoint(link, host: str = "127.0.0.1") -> str:

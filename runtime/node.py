@@ -218,23 +218,33 @@ class RuntimeNode:
         if state is None:
             return
         target = controller.step_target
-        stance = controller.gait.phase().stance
         row = {"seq": packet.seq, "hw_time": packet.hw_time, "com_position": state.com,
                "com_velocity": state.com_velocity, "rotation": state.rotation,
                "gait_frequency_scale": controller.k,
                "step_target": np.full(3, np.nan) if target is None else target,
-               "stance_side": -1 if stance is None else SIDES.index(stance),
+               "stance_side": self._stance_side(),
                "sole": [state.sole[side] for side in SIDES], "yaw_ref": controller.yaw_ref,
                "tsc_failed": tsc_failed, "tsc_status": controller.tsc.last_status.code, "q": state.q}
         for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
-        planner = getattr(controller.stepping, "planner", None)  # the LMPC's; none for the capture point
-        if planner is not None and planner.plan is not None and planner.plan_time != self._plan_time:
+        planner = self._lmpc_planner()
+        if planner is not None and planner.plan_time != self._plan_time:
             self._plan_time = planner.plan_time
             plan = planner.plan
             for name, value in (("time", planner.plan_time), ("com", plan.x[:, 0:3]), ("step1", plan.step1),
                                 ("step2", plan.step2)):
                 self.plans.setdefault(name, []).append(np.array(value, dtype=float))
+
+    def _lmpc_planner(self):
+        """The LMPC's planner once it has a plan (`plan`, `plan_time`), else None (no plan yet;
+        the capture-point strategies have no planner)."""
+        planner = getattr(self.controller.stepping, "planner", None)
+        return planner if planner is not None and planner.plan is not None else None
+
+    def _stance_side(self) -> int:
+        """The gait's stance foot as the logs and EstimateAndPlan carry it: 0 left, 1 right, -1 standing."""
+        stance = self.controller.gait.phase().stance
+        return -1 if stance is None else SIDES.index(stance)
 
     def estimate_and_plan(self, packet) -> EstimateAndPlan:
         """The controller's estimate and stepping plan after answering `packet` (see
@@ -242,17 +252,16 @@ class RuntimeNode:
         controller = self.controller
         state = controller.state
         target = controller.step_target
-        stance = controller.gait.phase().stance
         xi = capture_point(state.com, state.com_velocity, controller.supervisor.geometry.com_height)
         msg = EstimateAndPlan(seq=packet.seq, hw_time=packet.hw_time, base_position=state.q[0:3],
                               base_quat_xyzw=state.q[3:7], joint_position=state.q[7:], com_position=state.com,
                               com_velocity=state.com_velocity,
                               capture_point=np.array([xi[0], xi[1], min(sole[2] for sole in state.sole.values())]),
-                              stance_side=-1 if stance is None else SIDES.index(stance))
+                              stance_side=self._stance_side())
         if target is not None:
             msg.has_step_target, msg.step_target = True, target
-        planner = getattr(controller.stepping, "planner", None)  # the LMPC's; none for the capture point
-        if planner is not None and planner.plan is not None:
+        planner = self._lmpc_planner()
+        if planner is not None:
             msg.has_plan, msg.plan_time = True, planner.plan_time
             msg.plan_steps = np.stack([planner.plan.step1, planner.plan.step2])
         return msg
