@@ -187,7 +187,8 @@ class RuntimeNode:
                 self._sent.append(command.seq)
             self.stats.answered += 1
             self._record(packet, tsc_failed)
-            if self.publish_estimate_plan is not None and packet.seq % self._ticks_per_telemetry == 0:
+            if (self.publish_estimate_plan is not None and packet.seq % self._ticks_per_telemetry == 0
+                    and self.controller.state is not None):  # none before the first packet it could use
                 self.publish_estimate_plan(self.estimate_and_plan(packet))
             between_ticks()
         self.stats.end = "stopped"

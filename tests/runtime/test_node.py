@@ -181,3 +181,18 @@ def test_publishes_its_estimate_and_plan_at_the_telemetry_rate(config):
     for msg in planned:  # the plan in use is one the log adopted, its steps as logged
         i = plan_times.index(msg.plan_time)
         assert np.array_equal(msg.plan_steps, np.stack([node.plans["step1"][i], node.plans["step2"][i]]))
+
+
+def test_publishes_no_estimate_before_the_first_packet_it_could_use(config):
+    class CorruptFirstHardware(InProcessHardware):
+        def next_packet(self, timeout: float = 0.0):
+            packet = super().next_packet(timeout)
+            if packet.seq == 0:  # a telemetry tick with nothing estimated yet
+                packet = dataclasses.replace(packet, joint_velocity=np.full_like(packet.joint_velocity, np.nan))
+            return packet
+
+    published = []
+    hardware = CorruptFirstHardware(Emulator(config, "stand"), 0.1)
+    stats = run_to_end(RuntimeNode(config, "lmpc", hardware, publish_estimate_plan=published.append))
+    assert stats.rejected_packets == 1
+    assert published and published[0].seq == config.hardware.ticks_per_telemetry
