@@ -2,7 +2,8 @@
 
 Standing: the CoM at the supervisor's standing target, at rest, the weight shared by both feet.
 Walking: the stepping strategy's plan sample when it has one (CoM, velocity, acceleration and
-stance wrench), else the linear inverted pendulum about the stance sole; the swing foot on its
+stance wrench), its height capped at `gait.com_height_cap` above the nominal height over the
+terrain plane, else the linear inverted pendulum about the stance sole; the swing foot on its
 trajectory from lift-off to the step target. The torso's reference stays level at the heading
 reference in both. Units SI; world frame x forward, y left, z up.
 """
@@ -49,6 +50,11 @@ class ReferenceBuilder:
             # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
             # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
             com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
+            top = self.geometry.com_height_over(tick.plane, state.com) + self.gait_cfg.com_height_cap
+            if com_pos[2] > top:  # capped: the plan's climb is not followed (config/gait.toml)
+                com_pos = np.array([com_pos[0], com_pos[1], top])
+                com_vel = np.array([com_vel[0], com_vel[1], min(com_vel[2], 0.0)])
+                acc = np.array([acc[0], acc[1], min(acc[2], 0.0)])
         else:
             # Linear inverted pendulum about the stance sole: the only horizontal CoM acceleration a
             # point foot allows; stepping, not the stance leg, regulates the horizontal motion.

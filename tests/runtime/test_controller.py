@@ -95,3 +95,38 @@ def test_the_controller_never_imports_pybullet():
             "print(bad); sys.exit(1 if bad else 0)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("cap", [0.02, 1.0])
+def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_model, cap):
+    # gait.com_height_cap: a plan climbing 5 cm above the nominal height (after a push, the vault)
+    # is followed up to the cap, and no further up (height, rise rate, upward acceleration).
+    from stepmpc.runtime.gait import GaitPhase
+    from stepmpc.runtime.geometry import StanceGeometry
+    from stepmpc.runtime.planner import PlanSample
+    from stepmpc.runtime.references import ReferenceBuilder
+    from stepmpc.runtime.strategy import StepPlan
+    from stepmpc.runtime.terrain import FLAT
+    from stepmpc.runtime.tick import Tick
+
+    gait = dataclasses.replace(config.gait, com_height_cap=cap)
+    geometry = StanceGeometry.of(robot_model, config.robot.foot)
+    builder = ReferenceBuilder(robot_model, geometry, gait)
+    estimator = StateEstimator(robot_model, config.estimator)
+    state = estimator.update(standing_packet(robot_model, 1), {s: True for s in SIDES}, 0.0)
+    nominal = geometry.com_height_over(FLAT, state.com)
+    climbing = PlanSample(com=np.array([0.0, 0.0, nominal + 0.05]), com_velocity=np.array([0.1, 0.0, 0.4]),
+                          com_acceleration=np.array([0.5, 0.0, 3.0]), torso_rpy=np.zeros(3),
+                          torso_angular_velocity=np.zeros(3), wrench=np.array([0.0, 0.0, 320.0, 0.0, 0.0, 0.0]))
+    phase = GaitPhase("walk", "left", "right", 0.1, 0.3, {"left": True, "right": False})
+    tick = Tick(0.1, 0.002, 1.0, state, VelocityCommand(), 0.0, FLAT)
+    ref = builder.walking(tick, phase, StepPlan(state.sole["right"], climbing), state.sole["right"])
+    if nominal + 0.05 > nominal + cap:
+        assert ref.com_position[2] == pytest.approx(nominal + cap)
+        assert ref.com_velocity[2] == 0.0 and ref.com_acceleration[2] == 0.0
+    else:
+        assert ref.com_position[2] == pytest.approx(nominal + 0.05)
+        assert ref.com_velocity[2] == 0.4 and ref.com_acceleration[2] == 3.0
+    np.testing.assert_array_equal(ref.com_position[:2], climbing.com[:2])  # the plan's, horizontally
+    np.testing.assert_array_equal(ref.com_velocity[:2], climbing.com_velocity[:2])
+    np.testing.assert_array_equal(ref.wrench["left"], climbing.wrench)
