@@ -229,6 +229,42 @@ def _payload_dtype(cls: type) -> np.dtype:
 
 _DTYPES = {cls: _payload_dtype(cls) for cls in KINDS}
 _BY_NUMBER = {number: cls for cls, number in KINDS.items()}
+_INT64 = struct.Struct("<q")
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where `decode` reads one kind's payload (a tick decodes a packet: no per-field NumPy
+    indexing). `float_runs`: (byte offset in the payload, count) of each run of adjacent float64
+    values, each checked for NaN and infinity at once; `fields`: per payload field in order, its
+    name, dtype kind ("f", "i", "u"), byte offset, shape (() for a scalar), and for floats its
+    run, its first index in it and its count of values; `has_hw_time`: the header's timestamp
+    is the message's `hw_time`."""
+
+    float_runs: tuple[tuple[int, int], ...]
+    fields: tuple[tuple[str, str, int, tuple[int, ...], int, int, int], ...]
+    has_hw_time: bool
+
+
+def _layout(cls: type) -> _Layout:
+    dtype = _DTYPES[cls]
+    runs: list[list[int]] = []
+    fields = []
+    for name in dtype.names:
+        sub, offset = dtype.fields[name][:2]
+        run = start = -1
+        count = int(np.prod(sub.shape, dtype=int))
+        if sub.base.kind == "f":
+            if not (runs and runs[-1][0] + 8 * runs[-1][1] == offset):  # not adjacent to the run before
+                runs.append([offset, 0])
+            run, start = len(runs) - 1, runs[-1][1]
+            runs[-1][1] += count
+        fields.append((name, sub.base.kind, offset, sub.shape, run, start, count))
+    return _Layout(tuple((offset, count) for offset, count in runs), tuple(fields),
+                   "hw_time" in {f.name for f in dataclasses.fields(cls)})
+
+
+_LAYOUTS = {cls: _layout(cls) for cls in KINDS}
 
 
 def payload_dtype(cls: type) -> np.dtype:
@@ -285,20 +321,21 @@ def decode(kind: type, data: bytes, robot_id: int | None = None) -> Any:
                                    f"(header says {size}, packet carries {len(body) - HEADER.size})")
     if not np.isfinite(stamp):
         raise MessageError("non_finite", f"timestamp is {stamp}")
-    payload = np.frombuffer(body, dtype, count=1, offset=HEADER.size)[0]
+    layout = _LAYOUTS[kind]
+    runs = [np.frombuffer(body, "<f8", count, HEADER.size + offset) for offset, count in layout.float_runs]
+    if not all(np.isfinite(run).all() for run in runs):
+        bad = next(name for name, base, _, _, run, start, count in layout.fields
+                   if base == "f" and not np.isfinite(runs[run][start:start + count]).all())
+        raise MessageError("non_finite", f"{kind.__name__}.{bad} contains NaN or infinity")
+    runs = [run.copy() for run in runs]  # writable, and independent of the frame's bytes
     values: dict[str, Any] = {"seq": int(seq)}
-    if "hw_time" in {f.name for f in dataclasses.fields(kind)}:
+    if layout.has_hw_time:
         values["hw_time"] = float(stamp)
-    for name in dtype.names:
-        value, base = payload[name], dtype[name].base
-        if base.kind == "f" and not np.all(np.isfinite(value)):
-            raise MessageError("non_finite", f"{kind.__name__}.{name} contains NaN or infinity")
-        if dtype[name].shape:
-            values[name] = np.array(value, dtype=float)
-        elif base.kind == "u":
-            values[name] = bool(value)
-        elif base.kind == "i":
-            values[name] = int(value)
+    for name, base, offset, shape, run, start, count in layout.fields:
+        if base == "f":
+            values[name] = runs[run][start:start + count].reshape(shape) if shape else float(runs[run][start])
+        elif base == "u":
+            values[name] = bool(body[HEADER.size + offset])
         else:
-            values[name] = float(value)
+            values[name] = _INT64.unpack_from(body, HEADER.size + offset)[0]
     return kind(**values)

@@ -33,6 +33,7 @@ import collections
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet
@@ -78,12 +79,11 @@ def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([axis * math.sin(angle / 2), [math.cos(angle / 2)]])
 
 
-@dataclass(frozen=True)
-class PhysicsState:
+class PhysicsState(NamedTuple):
     """PyBullet's state of the robot after a physics step, world frame: the base link frame's
     position (m) and rotation (base -> world), the base inertial frame's position (m) and
     velocity (m/s), the base frame origin's velocity (m/s) and the angular velocity (rad/s), the
-    actuated joints' angles (rad) and rates (rad/s)."""
+    actuated joints' angles (rad) and rates (rad/s). A named tuple: two are made every tick."""
 
     base_position: np.ndarray
     base_rotation: np.ndarray
@@ -120,6 +120,7 @@ class Emulator:
         faults = self.hw.faults
         if faults.torque_limit_scale != 1.0:
             self.effort_limit = self.effort_limit * faults.torque_limit_scale
+        self._negative_effort_limit = -self.effort_limit
         self.imu_noise = self.hw.imu if faults.imu_noise_scale == 1.0 else dataclasses.replace(
             self.hw.imu, **{name: getattr(self.hw.imu, name) * faults.imu_noise_scale
                             for name in ("gyro_std", "gyro_bias_walk", "accel_std", "accel_bias_walk",
@@ -264,8 +265,10 @@ class Emulator:
             return "repeated"
         arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
         n = len(self.body.joint_ids)
-        if (any(np.shape(a) != (n,) or not np.all(np.isfinite(a)) for a in arrays)
-                or np.any(command.kp < 0) or np.any(command.kd < 0)):
+        if any(np.shape(a) != (n,) for a in arrays):
+            return "invalid"
+        values = np.concatenate(arrays)  # one check of all five (a command arrives every tick)
+        if not np.isfinite(values).all() or (values[3 * n:] < 0).any():  # the gains kp, kd
             return "invalid"
         return None
 
@@ -307,10 +310,11 @@ class Emulator:
         else:
             c = self.active
             tau = c.tau_ff + c.kp * (c.q_des - q) + c.kd * (c.qd_des - qd)
-        tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        tau = np.minimum(np.maximum(tau, self._negative_effort_limit), self.effort_limit)  # as np.clip
         # At the velocity limit the motor can only brake (back-EMF).
         over = np.abs(qd) >= self.velocity_limit
-        tau = np.where(over & (np.sign(tau) == np.sign(qd)), 0.0, tau)
+        if over.any():
+            tau = np.where(over & (np.sign(tau) == np.sign(qd)), 0.0, tau)
         return tau
 
     # ----------------------------------------------------------------- physics

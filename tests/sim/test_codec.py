@@ -110,3 +110,54 @@ def test_estimate_and_plan_fields_survive():
         assert np.array_equal(getattr(back, name), getattr(msg, name)), name
     msg.plan_steps[1, 0] = np.nan  # a plan that went wrong is refused, never drawn
     assert _reason(EstimateAndPlan, encode(msg, 2)) == "non_finite"
+
+
+def _random_message(kind, rng):
+    """A message of `kind` with every payload field random (arrays, ints, bools, floats)."""
+    import dataclasses
+
+    values = {}
+    for f in dataclasses.fields(kind):
+        default = getattr(kind(), f.name)
+        if isinstance(default, np.ndarray):
+            values[f.name] = rng.normal(size=default.shape)
+        elif isinstance(default, bool):
+            values[f.name] = bool(rng.integers(2))
+        elif isinstance(default, int):
+            values[f.name] = int(rng.integers(-10**6, 10**6))
+        else:
+            values[f.name] = float(rng.normal())
+    return kind(**values)
+
+
+def test_every_field_of_every_kind_survives_with_its_type():
+    # decode reads each kind's payload from a precomputed layout (runs of float64 values):
+    # every field comes back with its value, its Python type, and arrays writable and owned by
+    # the message (not a view of the frame's bytes).
+    rng = np.random.default_rng(12)
+    for kind in KINDS:
+        msg = _random_message(kind, rng)
+        data = bytearray(encode(msg, 5))
+        back = decode(kind, bytes(data), 5)
+        for name, value in vars(msg).items():
+            got = getattr(back, name)
+            assert type(got) is type(value) or isinstance(value, np.ndarray), (kind.__name__, name)
+            if isinstance(value, np.ndarray):
+                assert got.shape == value.shape and got.flags.writeable and np.array_equal(got, value)
+            else:
+                assert got == value, (kind.__name__, name)
+
+
+def test_a_non_finite_value_is_refused_naming_its_field():
+    rng = np.random.default_rng(13)
+    for kind in KINDS:
+        for name, value in vars(kind()).items():
+            if name in ("seq", "hw_time") or isinstance(value, (bool, int)):
+                continue
+            msg = _random_message(kind, rng)
+            if isinstance(value, np.ndarray):
+                getattr(msg, name).flat[-1] = np.inf
+            else:
+                setattr(msg, name, float("nan"))
+            with pytest.raises(MessageError, match=rf"{kind.__name__}\.{name} contains NaN or infinity"):
+                decode(kind, encode(msg, 1), 1)
