@@ -38,7 +38,10 @@ routes for its clients; `stepmpc live` does).
 from __future__ import annotations
 
 import json
+import os
+import queue
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -250,6 +253,27 @@ def take(subscriber: zenoh.Subscriber) -> bytes | None:
     return None if sample is None else sample.payload.to_bytes()
 
 
+LOCKSTEP_POLL_S = 0.002  # s a lockstep wait for the other process's message polls before it blocks
+
+
+def next_item(inbox: queue.Queue, timeout: float, poll: float = 0.0):
+    """The next item of `inbox`, waiting up to `timeout` s (queue.Empty if none came): for the
+    first `poll` s by polling it, yielding the CPU between polls (the GIL too: Zenoh's thread
+    puts the item), then blocked on it. In lockstep each process waits for the other's message
+    for about one tick's compute of the other: blocked, its CPU goes idle, and waking an idle CPU
+    and the thread on it costs more than the message's own trip (README, "The lockstep loop").
+    Only for a process without realtime scheduling: at a realtime priority the polling would
+    keep the CPU from its other threads."""
+    deadline = time.perf_counter() + timeout
+    poll_until = min(deadline, time.perf_counter() + poll)
+    while time.perf_counter() < poll_until:
+        try:
+            return inbox.get_nowait()
+        except queue.Empty:
+            os.sched_yield()
+    return inbox.get(timeout=max(0.0, deadline - time.perf_counter()))
+
+
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     """A tcp endpoint on a port that is free now (tests: one per run, so parallel runs never collide)."""
     import socket
@@ -270,10 +294,12 @@ class HardwareClient:
     order of one key's messages but not across keys: under load a command put just before packet
     n has been seen to arrive after it (one tick late). A run that must be a function of its
     packets (lockstep) takes its commands from a schedule on the packets' clock instead
-    (`stepmpc runtime --scenario`; `stepmpc session` does)."""
+    (`stepmpc runtime --scenario`; `stepmpc session` does).
 
-    def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False):
-        import queue
+    `poll`: how long, s, a wait for a packet polls before it blocks (`next_item`; 0: it blocks at
+    once, as a realtime process must)."""
+
+    def __init__(self, link, connect: Sequence[str] | None = None, tools: bool = False, poll: float = 0.0):
         import threading
 
         from .hardware import VelocityBinding
@@ -287,7 +313,8 @@ class HardwareClient:
         self._MessageError = MessageError
         self._arm_seq = 0
         self._ArmRequest = ArmRequest
-        self._inbox: "queue.Queue" = queue.Queue()  # (kind, bytes): sensor packets and velocity commands
+        self._inbox: queue.Queue = queue.Queue()  # (kind, bytes): sensor packets and velocity commands
+        self._poll = poll
         self._velocity = VelocityBinding()
         self.latest: dict[str, object] = {}
         self._lock = threading.Lock()
@@ -319,11 +346,9 @@ class HardwareClient:
     def _take(self, block: bool, timeout: float):
         """The next queued sensor packet's bytes, velocity commands before it offered to the
         binding; None when the queue is empty (queue.Empty when blocking ran out)."""
-        import queue
-
         while True:
             try:
-                kind, data = self._inbox.get(timeout=timeout) if block else self._inbox.get_nowait()
+                kind, data = next_item(self._inbox, timeout, self._poll) if block else self._inbox.get_nowait()
             except queue.Empty:
                 if block:
                     raise
@@ -341,9 +366,6 @@ class HardwareClient:
         Packets that queued up behind it (the caller fell behind the hardware) are skipped and
         counted in `skipped_packets`: a controller acts on the newest state, never on a backlog.
         A malformed packet raises MessageError (the next call goes on with the queue)."""
-        import queue
-        import time
-
         deadline = time.perf_counter() + timeout
         while True:
             try:

@@ -343,14 +343,15 @@ def serve(config, strategy: str, connect=None, velocity=None, log_path=None, lmp
     log to `log_path`; `velocity(hw_time)` as RuntimeNode's; `lmpc_thread`: the LMPC on a worker
     thread; `lmpc_library`, `tsc_library`: the generated solvers' shared libraries (see
     `Controller`); `realtime`: run as a realtime process (`[hardware.realtime]`, module text)."""
-    from stepmpc.link import HardwareClient
+    from stepmpc.link import LOCKSTEP_POLL_S, HardwareClient
 
     process = None
     if realtime:
         process = RealtimeProcess(config.hardware.realtime, "stepmpc runtime")
         process.start()
     with process.io_threads() if process is not None else contextlib.nullcontext():
-        client = HardwareClient(config.hardware.link, connect)  # the first Zenoh session starts Zenoh's threads
+        # The first Zenoh session starts Zenoh's threads; a lockstep wait for a packet polls first.
+        client = HardwareClient(config.hardware.link, connect, poll=0.0 if realtime else LOCKSTEP_POLL_S)
     try:
         node = RuntimeNode(config, strategy, client, velocity, lmpc_thread=lmpc_thread, lmpc_library=lmpc_library,
                            tsc_library=tsc_library, realtime=process,

@@ -7,6 +7,8 @@ frame x forward, y left, z up. Joint vectors are in `RobotConfig.actuated_joint_
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet
 
@@ -62,20 +64,23 @@ class PybulletBody:
 
     @staticmethod
     def _quat_from_matrix(rot: np.ndarray) -> list[float]:
-        """Quaternion xyzw of a rotation matrix (Shepperd's method)."""
-        trace = np.trace(rot)
+        """Quaternion xyzw of a rotation matrix (Shepperd's method; on Python floats, as the
+        emulator converts every tick's base rotation)."""
+        rot = np.asarray(rot, float).tolist()
+        trace = rot[0][0] + rot[1][1] + rot[2][2]
         if trace > 0:
-            s = 2.0 * np.sqrt(trace + 1.0)
-            q = [(rot[2, 1] - rot[1, 2]) / s, (rot[0, 2] - rot[2, 0]) / s, (rot[1, 0] - rot[0, 1]) / s, 0.25 * s]
+            s = 2.0 * math.sqrt(trace + 1.0)
+            q = [(rot[2][1] - rot[1][2]) / s, (rot[0][2] - rot[2][0]) / s, (rot[1][0] - rot[0][1]) / s, 0.25 * s]
         else:
-            i = int(np.argmax(np.diag(rot)))
+            diagonal = [rot[0][0], rot[1][1], rot[2][2]]
+            i = diagonal.index(max(diagonal))  # the first largest, as np.argmax
             j, k = (i + 1) % 3, (i + 2) % 3
-            s = 2.0 * np.sqrt(1.0 + rot[i, i] - rot[j, j] - rot[k, k])
-            q = [0.0, 0.0, 0.0, (rot[k, j] - rot[j, k]) / s]
+            s = 2.0 * math.sqrt(1.0 + rot[i][i] - rot[j][j] - rot[k][k])
+            q = [0.0, 0.0, 0.0, (rot[k][j] - rot[j][k]) / s]
             q[i] = 0.25 * s
-            q[j] = (rot[j, i] + rot[i, j]) / s
-            q[k] = (rot[k, i] + rot[i, k]) / s
-        return [float(v) for v in q]
+            q[j] = (rot[j][i] + rot[i][j]) / s
+            q[k] = (rot[k][i] + rot[i][k]) / s
+        return q
 
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Base link frame: position in the world (m) and rotation matrix base -> world."""

@@ -51,6 +51,16 @@ from .rotor import emulator_robot
 from .terrain import load_terrain
 
 
+def _read_only(values) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+_GRAVITY_UP = _read_only([0.0, 0.0, GRAVITY])  # m/s^2, world: what an accelerometer at rest reads
+_NO_PUSH = (_read_only([0.0, 0.0, 0.0]), -1, _read_only([0.0, 0.0, 0.0]))  # `Emulator._push_now`: no push acts
+
+
 @dataclass(frozen=True)
 class FallInfo:
     time: float  # s
@@ -58,16 +68,19 @@ class FallInfo:
 
 
 def _quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product of quaternions xyzw."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
+    """Hamilton product of quaternions xyzw (on Python floats: NumPy scalars cost ten times more
+    for the same IEEE products and sums)."""
+    ax, ay, az, aw = np.asarray(a, float).tolist()
+    bx, by, bz, bw = np.asarray(b, float).tolist()
     return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 def _cross(a, b) -> np.ndarray:
-    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick),
+    on Python floats as `_quat_multiply`."""
+    (ax, ay, az), (bx, by, bz) = np.asarray(a, float).tolist(), np.asarray(b, float).tolist()
+    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
 
 
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
@@ -339,11 +352,13 @@ class Emulator:
 
     def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
         """The push acting at time t (s): force (N, world), link index, point (m, world)."""
+        if not self.scenario.pushes:  # twice a tick: no arrays to make
+            return _NO_PUSH
         for push in self.scenario.pushes:
             if push.start <= t + 1e-9 < push.start + push.duration - 1e-9:
                 pos, rot = self.body.link_frame(push.link)
                 return np.array(push.force, float), self.body.link_index[push.link], pos + rot @ np.array(push.point)
-        return np.zeros(3), -1, np.zeros(3)
+        return _NO_PUSH
 
     def fault_counts(self) -> dict[str, int]:
         """What the injected faults did so far: the link's (`LinkFaults.counts`) and the commands
@@ -411,7 +426,7 @@ class Emulator:
         qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)
         quat = np.array(self.body._quat_from_matrix(rot))
         gyro = rot.T @ state.base_angular_velocity + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
-        specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
+        specific_force = rot.T @ (self.base_acceleration + _GRAVITY_UP)
         accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
         error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
         imu_quat = _quat_multiply(quat, _small_rotation(error))

@@ -5,7 +5,8 @@ Each hardware tick the node publishes, in this order: the velocity command of th
 hw/oracle), the sensor packet (hw/sensor), the status (hw/status; at the telemetry rate and when
 the drives or the fall change) and the ground truth (tools/ground_truth; at the telemetry rate).
 The session log has every one of them at every tick. Joint commands (hw/command) and
-arm requests (hw/arm): in lockstep they are decoded in Zenoh's thread as they arrive and queued;
+arm requests (hw/arm): in lockstep they are decoded in Zenoh's thread as they arrive and queued
+(the tick loop waits for them polling the queue first: `stepmpc.link.next_item`);
 in realtime Zenoh's own queues hold them (`stepmpc.link.subscribe_queued`: they are in even while
 the tick loop holds the GIL) and the tick loop takes them at each deadline. Anything malformed,
 any command the acceptance rules refuse (`stepmpc.sim.emulator`: future, stale, repeated,
@@ -50,7 +51,8 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from stepmpc.config import to_plain
-from stepmpc.link import Publisher, hardware_session, keys, subscribe, subscribe_queued, take
+from stepmpc.link import (LOCKSTEP_POLL_S, Publisher, hardware_session, keys, next_item, subscribe, subscribe_queued,
+                          take)
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
                               MessageError, decode)
 
@@ -159,8 +161,8 @@ class EmulatorNode:
             try:
                 if block_until is None:
                     item = self.inbox.get_nowait()
-                else:
-                    item = self.inbox.get(timeout=max(0.0, block_until - time.perf_counter()))
+                else:  # lockstep: a wait for the runtime's answer polls first (stepmpc.link.next_item)
+                    item = next_item(self.inbox, max(0.0, block_until - time.perf_counter()), LOCKSTEP_POLL_S)
                     block_until = None
             except queue.Empty:
                 return commands
