@@ -43,7 +43,11 @@ set(INCLUDES
 
 add_library(stepmpc_lmpc_objects OBJECT ${SOURCES})
 target_include_directories(stepmpc_lmpc_objects PRIVATE ${INCLUDES})
-target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_FLAGS})
+# -funroll-loops: OSQP's ADMM iteration is short sparse loops (triangular solves with the KKT
+# factor, 7.5 entries a column; CSC products; vector updates). Unrolled, a solve takes 11 % fewer
+# instructions (callgrind, `stepmpc bench lmpc`'s problems) and about 9 % less time, bitwise the
+# same results (no reassociation without -ffast-math).
+target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_FLAGS} -funroll-loops)
 set_target_properties(stepmpc_lmpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(stepmpc_lmpc_static STATIC $<TARGET_OBJECTS:stepmpc_lmpc_objects>)

@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
+ * Input hash b3a434c8b2bd70c0b82d752593db5cafc4015b0aa09fd1278898011e27be593a. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
