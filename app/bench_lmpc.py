@@ -5,13 +5,19 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
   c_loop_us          the same inside the C test program (no Python);
   python_path_us     the same QP built by CasADi in Python and solved by osqp-python;
   peer_solver_us     proxsuite (sparse, warm-started, eps_abs as OSQP's) on the same QP data;
+  peer_matched_accuracy  proxsuite at the loosest eps_abs (of 1, 3, 10, 30, 100 times OSQP's)
+                     whose plans are at least as accurate as the generated solver's on every
+                     measure below, with vs_peer_matched_accuracy (the same eps_abs is not the same
+                     accuracy: OSQP's criterion adds eps_rel times the iterates' norms,
+                     proxsuite's here is absolute; at OSQP's eps_abs its plans are 10-100x closer);
   kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
                      [[P + sigma I, A'], [A, -I / rho]] (single-threaded), a floor for any method
                      that solves it once with dense linear algebra;
 and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs 1e-9 (m, rad/s, N), and
-peer_accuracy_vs_exact the peer's (the same eps_abs is not the same accuracy: OSQP's criterion
-adds eps_rel times the iterates' norms, proxsuite's here is absolute).
-Timing is wall-clock and noisy (shared machine): read the medians and the ratios.
+peer_accuracy_vs_exact the peer's at OSQP's eps_abs.
+Timing is wall-clock and noisy (shared machine): read the medians and the ratios. The solvers take
+turns, BLOCK problems each (each keeps its own warm start along the sequence), so that a change of
+the machine's load during the run weighs on all of them alike.
 """
 
 from __future__ import annotations
@@ -34,15 +40,26 @@ from stepmpc.config import Config
 from stepmpc.stats import median_p99
 
 KKT_SAMPLES = 50
+PEER_EPS_FACTORS = (1, 3, 10, 30, 100)  # the peer's eps_abs candidates, in units of OSQP's eps_abs
+# Problems a solver solves in a row before the next takes its turn: long enough that its data stay
+# in cache (solving problem by problem in turn, every solver's first touch of its workspace misses:
+# the generated solve 440 us instead of 285, proxsuite's 565 instead of 470), short enough that a
+# change of the machine's load weighs on all of them alike.
+BLOCK = 50
 
 
-def _timed(fn, items) -> tuple[list[float], list]:
-    times, results = [], []
-    for item in items:
-        start = time.perf_counter()
-        results.append(fn(item))
-        times.append(1e6 * (time.perf_counter() - start))
-    return times, results
+def _interleaved(solvers: dict, items: list[tuple]) -> dict[str, tuple[list[float], list]]:
+    """Wall-clock time (us) and result of every solver on every item, in order, the solvers taking
+    turns every BLOCK items: solvers[name] is (function, index of its argument in each item's tuple)."""
+    out = {name: ([], []) for name in solvers}
+    for first in range(0, len(items), BLOCK):
+        for name, (fn, arg) in solvers.items():
+            for item in items[first:first + BLOCK]:
+                start = time.perf_counter()
+                result = fn(item[arg])
+                out[name][0].append(1e6 * (time.perf_counter() - start))
+                out[name][1].append(result)
+    return out
 
 
 _FLOOR_SCRIPT = """
@@ -95,27 +112,30 @@ def run(config: Config, problems: int) -> dict:
     vectors = np.array([p.pack(cfg.horizon) for p in sequence])
 
     solver = LmpcSolver(shared_library("native"))
-    c_times, c_solutions = _timed(solver.solve, sequence)
-    loop = c_loop(vectors, ensure_built("native"))
-
     reference = PythonLmpc(config)
-    py_times, _ = _timed(reference.solve, vectors)
-
     qps = [reference.qp_data(v) for v in vectors]
-    peer = ProxsuiteSolver(reference.functions.n_variables, eps_abs=cfg.osqp.eps_abs)
-    peer.solve(qps[0])
-    splits = [peer.split(qp) for qp in qps]
-    peer_times, peer_z = _timed(peer.solve_split, splits)
+    n_variables = reference.functions.n_variables
+    peers = {factor * cfg.osqp.eps_abs: ProxsuiteSolver(n_variables, eps_abs=factor * cfg.osqp.eps_abs)
+             for factor in PEER_EPS_FACTORS}
+    for peer in peers.values():
+        peer.solve(qps[0])  # set up (and the first warm start), untimed
+    splits = [peers[cfg.osqp.eps_abs].split(qp) for qp in qps]  # the same split for every eps
+    runs = _interleaved({"c": (solver.solve, 0), "python": (reference.solve, 1),
+                         **{eps: (peer.solve_split, 2) for eps, peer in peers.items()}},
+                        list(zip(sequence, vectors, splits)))
+    c_times, c_solutions = runs["c"]
+    loop = c_loop(vectors, ensure_built("native"))
     floor = kkt_floor_us(qps[len(qps) // 2], cfg.osqp.rho, cfg.osqp.sigma)
-    exact = ProxsuiteSolver(reference.functions.n_variables, eps_abs=1e-9)
+    exact = ProxsuiteSolver(n_variables, eps_abs=1e-9)
     z_scale = reference.functions.z_scale
     exact_plans = [z_scale * exact.solve(qp) for qp in qps]
     accuracy = _accuracy([_plan(s) for s in c_solutions], exact_plans, cfg.horizon)
-    peer_accuracy = _accuracy([z_scale * z for z in peer_z], exact_plans, cfg.horizon)
+    peer_accuracies = {eps: _accuracy([z_scale * z for z in runs[eps][1]], exact_plans, cfg.horizon) for eps in peers}
+    matched = matched_eps(accuracy, peer_accuracies)
 
     c_stats = median_p99(c_times, digits=2)
-    peer_stats = median_p99(peer_times, digits=2)
-    py_stats = median_p99(py_times, digits=2)
+    peer_stats = median_p99(runs[cfg.osqp.eps_abs][0], digits=2)
+    py_stats = median_p99(runs["python"][0], digits=2)
     iterations = [s.iterations for s in c_solutions]
     statuses = [s.status.name for s in c_solutions]
     return {
@@ -137,9 +157,22 @@ def run(config: Config, problems: int) -> dict:
         "vs_peer": round(c_stats["median"] / peer_stats["median"], 3),
         "vs_floor": round(c_stats["median"] / floor, 3),
         "accuracy_vs_exact": accuracy,
-        "peer_accuracy_vs_exact": peer_accuracy,
+        "peer_accuracy_vs_exact": peer_accuracies[cfg.osqp.eps_abs],
+        "peer_matched_accuracy": None if matched is None else {
+            "eps_abs": float(f"{matched:.3g}"), "us": median_p99(runs[matched][0], digits=2),
+            "accuracy_vs_exact": peer_accuracies[matched]},
+        "vs_peer_matched_accuracy": None if matched is None else round(
+            c_stats["median"] / float(np.median(runs[matched][0])), 3),
         "osqp_settings": pipeline.osqp_settings(cfg),
     }
+
+
+def matched_eps(generated: dict, peers: dict[float, dict]) -> float | None:
+    """The largest eps_abs of `peers` (eps_abs -> the peer's errors, as `_accuracy` gives them)
+    whose largest error is no larger than `generated`'s on every measure; None if there is none."""
+    as_accurate = [eps for eps, errors in peers.items()
+                   if all(errors[name]["max"] <= generated[name]["max"] for name in generated)]
+    return max(as_accurate, default=None)
 
 
 def _plan(solution) -> np.ndarray:
