@@ -9,7 +9,7 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
                      whose plans are at least as accurate as the generated solver's on every
                      measure below, with vs_peer_matched_accuracy (the same eps_abs is not the same
                      accuracy: OSQP's criterion adds eps_rel times the iterates' norms,
-                     proxsuite's here is absolute; at OSQP's eps_abs its plans are 10-100x closer);
+                     proxsuite's here is absolute; at OSQP's eps_abs its largest errors are 10-80x smaller);
   kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
                      [[P + sigma I, A'], [A, -I / rho]] (single-threaded), a floor for any method
                      that solves it once with dense linear algebra;
