@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from numpy.linalg import _umath_linalg
 
 from stepmpc.config.estimator import EstimatorConfig
 from stepmpc.messages import SensorPacket
@@ -102,7 +103,7 @@ class StateEstimator:
         self.initialised = False
         self.stance_time = {side: np.inf for side in SIDES}  # s since each foot's stance began
         self._soles = [model.feet[side].sole for side in SIDES]
-        self._base_position, self._base_velocity = self.x[0:3], self.x[3:6]
+        self._base = self.x[0:6]  # base position and velocity
         self._position_rows, self._velocity_rows = self.P[0:3, :], self.P[3:6, :]
         self._position_cols, self._velocity_cols = self.P[:, 0:3], self.P[:, 3:6]
         self._diagonal = np.einsum("ii->i", self.P)  # a view of P's diagonal
@@ -196,9 +197,12 @@ class StateEstimator:
         # products as A x and A P A^T, without building A.
         acc = rot.dot(np.asarray(packet.imu_linear_acceleration, float)) - self._gravity
         x, p = self.x, self.P
-        self._base_position += dt * self._base_velocity
-        self._base_position += 0.5 * dt * dt * acc
-        self._base_velocity += dt * acc
+        # The base block in Python floats: p += dt v, p += (dt^2 / 2) a, v += dt a.
+        px, py, pz, vx, vy, vz = self._base.tolist()
+        ax, ay, az = acc.tolist()
+        half_dt2 = 0.5 * dt * dt
+        self._base[:] = (px + dt * vx + half_dt2 * ax, py + dt * vy + half_dt2 * ay, pz + dt * vz + half_dt2 * az,
+                         vx + dt * ax, vy + dt * ay, vz + dt * az)
         self._position_rows += dt * self._velocity_rows
         self._position_cols += dt * self._velocity_cols
         settled = tuple(contact[side] and stance_time[side] >= cfg.touchdown_settle_time for side in SIDES)
@@ -221,7 +225,7 @@ class StateEstimator:
         z = np.concatenate(values)
         hp = h.dot(p)
         s = hp.dot(h.T) + noise
-        gain = np.linalg.solve(s, hp).T
+        gain = _solve(s, hp).T
         x += gain.dot(z - h.dot(x))
         covariance = (self._identity - gain.dot(h)).dot(p, out=self._covariance)
         np.add(covariance, covariance.T, out=p)  # P = (P + P^T) / 2: symmetric against rounding
@@ -247,6 +251,15 @@ class StateEstimator:
         return EstimatedState(q=q, v=v, rotation=rot, angular_velocity=omega, com=com, com_velocity=com_velocity,
                               sole=sole, sole_rotation=sole_rotation, sole_velocity=sole_velocity,
                               base_acceleration=acc, angular_momentum=momentum)
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a^-1 b for a square float64 `a`: the LAPACK dgesv gufunc that np.linalg.solve calls, called
+    directly, so the same result to the bit, without the wrapper's type checks and floating-point
+    error state (some 15 us a tick with cold caches). The wrapper's one addition, LinAlgError for a
+    singular `a`, cannot arise here: the innovation covariance H P H^T + R is positive definite
+    (R > 0)."""
+    return _umath_linalg.solve(a, b, signature="dd->d")
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
