@@ -46,10 +46,14 @@ def landing_rotation(yaw: float, plane: TerrainPlane) -> np.ndarray:
     """Sole orientation (sole -> world) landing on `plane` at heading `yaw` (rad): yawed, then
     pitched toe-up by the plane's slope along the heading; the foot's y axis stays level (the
     terrain varies along the sagittal plane only, as `TerrainPlane` assumes)."""
+    # yaw_rotation(yaw) @ [[cp, 0, -sp], [0, 1, 0], [sp, 0, cp]] (about y by -slope: toe up when
+    # uphill), entry by entry in Python floats: each is one product or one factor, the other terms
+    # of its sum exact zeros, so it rounds as the matrix product does; the "+ 0.0" where it can be
+    # zero gives the sum's +0 (on flat ground sp is 0), not -0.
     slope = plane.slope_along(yaw)
-    c, s = math.cos(slope), math.sin(slope)
-    pitch = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])  # about y by -slope: toe up when uphill
-    return yaw_rotation(yaw).dot(pitch)  # the BLAS product of `@`, without the matmul ufunc's overhead
+    cp, sp = math.cos(slope), math.sin(slope)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c * cp, -s + 0.0, -(c * sp) + 0.0], [s * cp + 0.0, c, -(s * sp) + 0.0], [sp + 0.0, 0.0, cp]])
 
 
 def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, plane: TerrainPlane, elapsed: float,
