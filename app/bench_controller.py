@@ -3,19 +3,36 @@ against the in-process emulator (`InProcessHardware`: the real `RuntimeNode`, it
 health checks included, without the Zenoh link).
 
 Reports, in microseconds, the whole `Controller.step` (estimator, gait, planner, TSC), the TSC QP
-(kinematics, matrices and OSQP) and the LMPC solve when it runs, as median / 99th percentile / max,
-plus the closed loop's outcome (fall, mean velocity). Timings are wall-clock on this machine.
+(kinematics, matrices and the solver) and the LMPC solve, as median / 99th percentile / max, plus
+the closed loop's outcome (fall, mean velocity), and `cpus`, the CPUs the process may run on
+(`taskset`). Timings are wall-clock on this machine.
 
-In lockstep (the default) the LMPC solves inside the tick that re-plans (every `lmpc_period` and
-at each touchdown), so those ticks carry the solve: `controller_step_without_lmpc` is the step over
-the other ticks, the tick's own compute. `lmpc_thread` runs the LMPC on its worker thread, as on
-the robot (`stepmpc session --realtime`): no tick waits for it, and the run is no longer a
-deterministic function of its packets."""
+With the LMPC the same walk runs twice, one configuration after the other:
+- `lockstep`: the LMPC solves inside the tick that re-plans (every `lmpc_period` and at each
+  touchdown), as lockstep sessions run it (a deterministic function of the packets). Those ticks
+  carry the solve; `controller_step_without_lmpc` is the step over the other ticks, the tick's own
+  compute.
+- `lmpc_thread`: the realtime runtime's configuration (`stepmpc session --realtime`): the LMPC on
+  its worker thread (`runtime.lmpc_worker`), and the realtime process's interpreter switch interval
+  and garbage collection between ticks (`[hardware.realtime]`; on the normal scheduler: the
+  emulator's physics runs in the tick's thread here, and a FIFO tick thread that never sleeps would
+  starve the worker). No tick waits for a solve; whether the worker takes the tick's CPU or
+  interpreter shows in `controller_step_during_solve` (the ticks that overlap a solve) against
+  `controller_step_outside_solve`; `lmpc` is a solve's wall time on the worker (its Python,
+  packing the parameters and copying the plan out, and its waits for the interpreter lock and the
+  CPU included).
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import sys
+import time
+
 import numpy as np
 
+from stepmpc.realtime import RealtimeProcess
 from stepmpc.runtime.node import RuntimeNode
 from stepmpc.sim.emulator import Emulator
 from stepmpc.sim.inprocess import InProcessHardware
@@ -23,16 +40,19 @@ from stepmpc.stats import median_p99
 
 
 class _PacketTimes(InProcessHardware):
-    """The in-process hardware, keeping the hardware time (s) of each packet it hands the node:
-    one per `Controller.step`, in the order of the node's step times."""
+    """The in-process hardware, keeping for each packet it hands the node (one per
+    `Controller.step`, in the order of the node's step times) its hardware time (s) and the
+    wall-clock instant it was handed over (`time.perf_counter_ns`, ns: the tick starts then)."""
 
     def __init__(self, emulator: Emulator, duration: float):
         super().__init__(emulator, duration)
         self.packet_times: list[float] = []
+        self.handed_ns: list[int] = []
 
     def next_packet(self, timeout: float = 0.0):
         packet = super().next_packet(timeout)
         self.packet_times.append(packet.hw_time)
+        self.handed_ns.append(time.perf_counter_ns())
         return packet
 
 
@@ -45,27 +65,67 @@ def _stats(samples_us) -> dict:
             "max_us": round(float(values.max()), 1)}
 
 
-def run(config, scenario: str, seconds: float, strategy: str, lmpc_thread: bool = False) -> dict:
+def _during_solves(start_ns: np.ndarray, tick_us: np.ndarray, submitted: np.ndarray, solve_us) -> np.ndarray:
+    """Which ticks (wall-clock starts `start_ns`, ns, and durations `tick_us`) overlap a worker
+    solve: the one submitted in tick `submitted[i]` runs from that tick's start (the submit comes
+    later in it) for `solve_us[i]` after its end, an interval that may hold one tick too many."""
+    end_ns = start_ns + (1e3 * tick_us).astype(np.int64)
+    during = np.zeros(len(start_ns), dtype=bool)
+    for tick, us in zip(submitted, solve_us):
+        during |= (start_ns < end_ns[tick] + int(1e3 * us)) & (end_ns > start_ns[tick])
+    return during
+
+
+def _closed_loop(config, scenario: str, seconds: float, strategy: str, lmpc_thread: bool) -> dict:
+    """One closed-loop run; with `lmpc_thread` in the realtime runtime's configuration (module text)."""
     emulator = Emulator(config, scenario)
     start_base = emulator.ground_truth().base_position
     hardware = _PacketTimes(emulator, seconds)
-    node = RuntimeNode(config, strategy, hardware, lmpc_thread=lmpc_thread)
+    realtime, switch_interval = None, sys.getswitchinterval()
+    if lmpc_thread:
+        realtime = RealtimeProcess(dataclasses.replace(config.hardware.realtime, priority=0),
+                                   "stepmpc bench controller")
+        realtime.start()  # the interpreter's switch interval, for the whole process: restored below
     try:
-        stats = node.run()
-        end = emulator.ground_truth()
+        node = RuntimeNode(config, strategy, hardware, lmpc_thread=lmpc_thread, realtime=realtime)
+        try:
+            stats = node.run()
+            end = emulator.ground_truth()
+        finally:
+            node.close()
     finally:
-        node.close()
+        sys.setswitchinterval(switch_interval)
     counters = node.controller.counters
     tick_us = np.asarray(stats.tick_us)
-    solved_in_tick = set() if lmpc_thread else set(counters.lmpc_solve_at)
-    without_lmpc = [us for us, t in zip(tick_us, hardware.packet_times) if t not in solved_in_tick]
-    return {
-        "scenario": scenario, "strategy": strategy, "lmpc_thread": lmpc_thread, "seconds": round(emulator.time, 3),
-        "tick_period_us": round(1e6 * config.hardware.tick_period, 1),
-        "controller_step": _stats(tick_us), "controller_step_without_lmpc": _stats(without_lmpc),
+    report = {"lmpc_thread": lmpc_thread, "seconds": round(emulator.time, 3), "controller_step": _stats(tick_us)}
+    if lmpc_thread:
+        # a solve's state time is the hardware time of the packet whose tick submitted it
+        tick_of_packet = {t: i for i, t in enumerate(hardware.packet_times[:len(tick_us)])}
+        submitted = np.array([tick_of_packet[t] for t in counters.lmpc_solve_at], dtype=int)
+        during = _during_solves(np.asarray(hardware.handed_ns[:len(tick_us)], dtype=np.int64), tick_us, submitted,
+                                counters.lmpc_solve_us)
+        report["controller_step_during_solve"] = _stats(tick_us[during])
+        report["controller_step_outside_solve"] = _stats(tick_us[~during])
+    else:
+        solved_in_tick = set(counters.lmpc_solve_at)
+        report["controller_step_without_lmpc"] = _stats(
+            [us for us, t in zip(tick_us, hardware.packet_times) if t not in solved_in_tick])
+    velocity = (end.base_position - start_base)[:2] / max(emulator.time, 1e-9)
+    report.update({
         "tsc": _stats(counters.tsc_us), "lmpc": _stats(counters.lmpc_solve_us),
         "qp_failures": counters.qp_failures, "lmpc_failures": counters.lmpc_failures,
         "touchdowns": counters.touchdowns, "fall": None if emulator.fall is None else emulator.fall.reason,
         "disarmed_unhealthy": stats.disarmed_unhealthy, "rearms": stats.rearms,
-        "mean_velocity_xy": [round(float(v), 3) for v in (end.base_position - start_base)[:2] / max(emulator.time, 1e-9)],
-    }
+        "mean_velocity_xy": [round(float(v), 3) for v in velocity],
+    })
+    return report
+
+
+def run(config, scenario: str, seconds: float, strategy: str) -> dict:
+    """The bench's report (module text): `lockstep`, and for the LMPC `lmpc_thread` too."""
+    report = {"scenario": scenario, "strategy": strategy, "cpus": sorted(os.sched_getaffinity(0)),
+              "tick_period_us": round(1e6 * config.hardware.tick_period, 1),
+              "lockstep": _closed_loop(config, scenario, seconds, strategy, lmpc_thread=False)}
+    if strategy == "lmpc":
+        report["lmpc_thread"] = _closed_loop(config, scenario, seconds, strategy, lmpc_thread=True)
+    return report

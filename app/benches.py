@@ -28,10 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "controller", help="time the runtime node (estimator, gait, LMPC, TSC) against the in-process emulator")
     controller.add_argument("--scenario", default="walk", help="scenario name in config/scenarios (default: walk)")
     controller.add_argument("--seconds", type=float, default=10.0, help="simulated time, s (default: 10)")
-    controller.add_argument("--strategy", choices=STRATEGIES, default="cp-bounded", help="stepping strategy")
-    controller.add_argument("--lmpc-thread", action="store_true",
-                            help="solve the LMPC on its worker thread beside the ticks, as on the robot "
-                                 "(default: inside the tick, lockstep-deterministic)")
+    controller.add_argument("--strategy", choices=STRATEGIES, default="cp-bounded",
+                            help="stepping strategy (lmpc: the walk twice, the LMPC inside the tick as in "
+                                 "lockstep, then on its worker thread as in the realtime runtime)")
     controller.set_defaults(func=run_bench_controller)
 
     loop = group.add_parser(
@@ -69,7 +68,7 @@ def run_bench_controller(args) -> int:
     if not args.seconds > 0.0:
         print(f"stepmpc bench controller: --seconds must be > 0 (got {args.seconds})", file=sys.stderr)
         return 2
-    print_json(run(load_config(args.config), args.scenario, args.seconds, args.strategy, args.lmpc_thread))
+    print_json(run(load_config(args.config), args.scenario, args.seconds, args.strategy))
     return 0
 
 
