@@ -127,7 +127,9 @@ class RuntimeNode:
     def _unhealthy(self, tsc_failed: bool, command) -> str | None:
         """Why the controller is unhealthy after this tick, or None when it is healthy."""
         self._consecutive = (self._consecutive + 1) if tsc_failed else 0
-        if not all(np.all(np.isfinite(v)) for v in (command.tau_ff, command.qd_des, command.kd)):
+        # One check over the three arrays the drives apply (np.all's wrapper, three times, cost
+        # some 10 us a tick with cold caches, between the step and the send).
+        if not np.isfinite(np.concatenate((command.tau_ff, command.qd_des, command.kd))).all():
             return "non-finite command"
         if self._consecutive >= self.max_consecutive_failures:
             return f"{self._consecutive} TSC failures in a row"
