@@ -61,18 +61,25 @@ def lipm_reference(com, com_velocity, stance, eta, ts: float, steps, height: flo
     3D linear inverted pendulum of height `height` (m) rolled out from (com, com_velocity) about
     the stance sole, then about the nominal steps (2, 3) from their scheduled stages on (eta, as
     in eq. (8): the wrench of a step's stage acts at the new foot). World frame."""
+    # In Python floats, component by component: the same IEEE operations, in the same order, as
+    # the 2-vector formulas of the comments (numpy's elementwise ones), without numpy's overhead per
+    # operation (some 60 us a re-plan with cold caches).
     omega = math.sqrt(GRAVITY / height)
     ch, sh = math.cosh(omega * ts), math.sinh(omega * ts)
-    p, v = np.array(com[:2], float), np.array(com_velocity[:2], float)
-    feet = [np.asarray(stance, float)[:2], *(np.asarray(s, float)[:2] for s in steps)]
+    px, py = np.asarray(com, float)[:2].tolist()
+    vx, vy = np.asarray(com_velocity, float)[:2].tolist()
+    feet = [np.asarray(stance, float)[:2].tolist(), *(np.asarray(s, float)[:2].tolist() for s in steps)]
     foot, positions, velocities = 0, [], []
     for k in range(len(eta)):
         if eta[k] and foot < 2:
             foot += 1
-        r = p - feet[foot]
-        p, v = feet[foot] + r * ch + v * sh / omega, r * omega * sh + v * ch
-        positions.append(p)
-        velocities.append(v)
+        fx, fy = feet[foot]
+        rx, ry = px - fx, py - fy  # r = p - foot
+        # p <- foot + r cosh + v sinh / omega, v <- r omega sinh + v cosh
+        px, py, vx, vy = (fx + rx * ch + vx * sh / omega, fy + ry * ch + vy * sh / omega,
+                          rx * omega * sh + vx * ch, ry * omega * sh + vy * ch)
+        positions.append((px, py))
+        velocities.append((vx, vy))
     return np.array(positions), np.array(velocities)
 
 
@@ -113,7 +120,7 @@ class LmpcPlanner:
         steps = np.arange(1, self.horizon + 1) * ts
         x_ref = np.zeros((self.horizon, 15))
         x_ref[:, 0:2], x_ref[:, 6:8] = lipm_reference(com, com_velocity, stance, eta, ts, nominal_steps, height)
-        x_ref[:, 2] = [plane.height(x, y) + height for x, y in x_ref[:, 0:2]]
+        x_ref[:, 2] = [plane.height(x, y) + height for x, y in x_ref[:, 0:2].tolist()]
         x_ref[:, 5] = yaw_ref + yaw_rate * steps
         x_ref[:, 11] = yaw_rate
         x_ref[:, 12:15] = stance
