@@ -138,10 +138,13 @@ class LmpcParameters:
         values = (self.x_t, self.u_t, self.x_ref, self.eta, self.ts, self.plane_normal, self.plane_offset,
                   self.nominal_steps, self.foot_yaw, (self.heel_length, self.toe_length))
         for block, value in zip(blocks.values(), values):
-            shape = np.shape(value)
+            # An array's own shape and ravel (a view): np.shape's and np.ravel's wrappers cost more
+            # than the copy, on each re-plan.
+            array = isinstance(value, np.ndarray)
+            shape = value.shape if array else np.shape(value)
             if shape != block.shape and not (shape == () and block.shape == (1,)):
                 raise ValueError(f"LMPC parameter {block.name}: shape {shape}, expected {block.shape}")
-            out[block.slice] = np.ravel(value)
+            out[block.slice] = value.ravel() if array else np.ravel(value)
         if not np.isfinite(out).all():
             bad = [b.name for b in blocks.values() if not np.isfinite(out[b.slice]).all()]
             raise ValueError(f"LMPC parameter {', '.join(bad)}: not finite")
@@ -151,14 +154,14 @@ class LmpcParameters:
 
 def check_parameter_ranges(p: np.ndarray, blocks) -> None:
     """ValueError naming the parameter when a packed vector `p` is outside what the QP accepts."""
-    eta = p[blocks["eta"].slice]
-    steps = int((eta == 1.0).sum())
-    if steps + int((eta == 0.0).sum()) != eta.size or steps > 2:
-        raise ValueError(f"LMPC parameter eta: must be 0/1 with at most two steps (got {eta.tolist()})")
+    eta = p[blocks["eta"].slice].tolist()
+    steps = eta.count(1.0)
+    if steps + eta.count(0.0) != len(eta) or steps > 2:
+        raise ValueError(f"LMPC parameter eta: must be 0/1 with at most two steps (got {eta})")
     if not p[blocks["ts"].offset] > 0.0:
         raise ValueError(f"LMPC parameter ts: must be > 0 s (got {p[blocks['ts'].offset]})")
     normal = p[blocks["plane_normal"].slice]
-    if not normal[2] * normal[2] > 0.25 * float(normal @ normal):
+    if not normal[2] * normal[2] > 0.25 * float(normal.dot(normal)):
         raise ValueError(f"LMPC parameter plane_normal: zero or steeper than 60 degrees ({normal.tolist()})")
     lengths = p[blocks["foot_lengths"].slice]
     if lengths[0] < 0.0 or lengths[1] < 0.0:
