@@ -122,10 +122,12 @@ class GaitScheduler:
         if self.mode != WALK:
             return eta
         t_next = self.duration - self.elapsed
-        while eta.sum() < 2:
+        steps = 0  # eta.sum(), counted
+        while steps < 2:
             k = max(0, int(math.ceil(t_next / ts - 1e-9)))
             if k >= n:
                 break
+            steps += 1 - int(eta[k])  # a step already at stage k is not counted again
             eta[k] = 1
             t_next += self.duration
         return eta

@@ -161,6 +161,8 @@ def nominal_steps(first: np.ndarray, swing_side: str, yaw: float, velocity_headi
     and the step after it, one commanded stride further and back across by the step width, both
     on the terrain `plane` (so that they satisfy eq. (9))."""
     sign = -1.0 if swing_side == "left" else 1.0  # the second step is taken by the other foot
-    second = np.array(first[:2], float) + heading_matrix(yaw) @ (np.asarray(velocity_heading, float) * step_time
-                                                                 + np.array([0.0, sign * step_width]))
-    return np.array([[x, y, plane.height(x, y)] for x, y in (first[:2], second)])
+    # `.dot`: the BLAS product of `@`, without the matmul ufunc's overhead; the heights from Python
+    # floats (the same IEEE operations as from numpy's scalars)
+    second = np.array(first[:2], float) + heading_matrix(yaw).dot(np.asarray(velocity_heading, float) * step_time
+                                                                  + np.array([0.0, sign * step_width]))
+    return np.array([[x, y, plane.height(x, y)] for x, y in (np.asarray(first, float)[:2].tolist(), second.tolist())])
