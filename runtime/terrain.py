@@ -36,11 +36,13 @@ class TerrainPlane:
 
     def point_at(self, xy: np.ndarray) -> np.ndarray:
         """The point of the plane above world (x, y), m."""
-        return np.array([xy[0], xy[1], self.height(xy[0], xy[1])])
+        x, y = np.asarray(xy, float)[:2].tolist()  # Python floats: numpy's scalar arithmetic, cheaper
+        return np.array([x, y, self.height(x, y)])
 
     def height_above(self, point: np.ndarray) -> float:
         """Height (m) of a world point above the plane, along the vertical."""
-        return float(point[2] - self.height(point[0], point[1]))
+        x, y, z = np.asarray(point, float)[:3].tolist()
+        return z - self.height(x, y)
 
     def slope_along(self, heading: float) -> float:
         """The plane's slope along the horizontal direction `heading` (rad from world x), rad,
