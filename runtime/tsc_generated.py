@@ -127,7 +127,7 @@ class GeneratedTsc:
         value that is not finite, naming it."""
         targets = (("q", self._q), ("v", self._v))
         for (name, target), value in zip(targets, (q, v)):
-            shape = np.shape(value)
+            shape = value.shape if isinstance(value, np.ndarray) else np.shape(value)
             if shape != target.shape:
                 raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {shape}")
             target[:] = value

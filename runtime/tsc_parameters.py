@@ -35,9 +35,11 @@ class ReferencePacker:
         self._blocks = blocks
         self._views = {name: self.out[block.slice].reshape(block.shape) for name, block in blocks.items()}
         self._body = [(name, self._views[name]) for name in _BODY_BLOCKS]
-        self._feet = [(side, self._views[f"{side}_contact"], self._views[f"{side}_reference_wrench"],
-                       self._views[f"{side}_swing_position"], self._views[f"{side}_swing_velocity"],
-                       self._views[f"{side}_swing_acceleration"], self._views[f"{side}_swing_rotation"])
+        # Per foot: its side, contact view, and (block name, view) of its wrench and swing target blocks.
+        self._feet = [(side, self._views[f"{side}_contact"],
+                       *((name, self._views[name]) for name in (
+                           f"{side}_reference_wrench", f"{side}_swing_position", f"{side}_swing_velocity",
+                           f"{side}_swing_acceleration", f"{side}_swing_rotation")))
                       for side in SIDES]
 
     def pack(self, ref: TscReference) -> np.ndarray:
@@ -59,19 +61,19 @@ class ReferencePacker:
         for side, contact, wrench, position, velocity, acceleration, rotation in self._feet:
             if ref.contact[side]:
                 contact[0] = 1.0
-                _put(f"{side}_reference_wrench", wrench, ref.wrench.get(side, _NO_WRENCH))
-                position[...] = velocity[...] = acceleration[...] = _UNREAD_VECTOR
-                rotation[...] = _UNREAD_ROTATION
+                _put(*wrench, ref.wrench.get(side, _NO_WRENCH))
+                position[1][...] = velocity[1][...] = acceleration[1][...] = _UNREAD_VECTOR
+                rotation[1][...] = _UNREAD_ROTATION
                 continue
             target = ref.swing.get(side)
             if target is None:
                 raise ValueError(f"no swing target for foot {side!r}, which is not in contact")
             contact[0] = 0.0
-            wrench[...] = _NO_WRENCH
-            _put(f"{side}_swing_position", position, target.position)
-            _put(f"{side}_swing_velocity", velocity, target.velocity)
-            _put(f"{side}_swing_acceleration", acceleration, target.acceleration)
-            _put(f"{side}_swing_rotation", rotation, target.rotation)
+            wrench[1][...] = _NO_WRENCH
+            _put(*position, target.position)
+            _put(*velocity, target.velocity)
+            _put(*acceleration, target.acceleration)
+            _put(*rotation, target.rotation)
 
     def check_finite(self) -> None:
         """ValueError naming the blocks of `out` that hold a value that is not finite."""
