@@ -33,6 +33,7 @@ import collections
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet
@@ -50,6 +51,16 @@ from .rotor import emulator_robot
 from .terrain import load_terrain
 
 
+def _read_only(values) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+_GRAVITY_UP = _read_only([0.0, 0.0, GRAVITY])  # m/s^2, world: what an accelerometer at rest reads
+_NO_PUSH = (_read_only([0.0, 0.0, 0.0]), -1, _read_only([0.0, 0.0, 0.0]))  # `Emulator._push_now`: no push acts
+
+
 @dataclass(frozen=True)
 class FallInfo:
     time: float  # s
@@ -57,16 +68,19 @@ class FallInfo:
 
 
 def _quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product of quaternions xyzw."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
+    """Hamilton product of quaternions xyzw (on Python floats: NumPy scalars cost ten times more
+    for the same IEEE products and sums)."""
+    ax, ay, az, aw = np.asarray(a, float).tolist()
+    bx, by, bz, bw = np.asarray(b, float).tolist()
     return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 def _cross(a, b) -> np.ndarray:
-    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    """Cross product of two 3-vectors (numpy's np.cross costs ~30 us a call; this is per tick),
+    on Python floats as `_quat_multiply`."""
+    (ax, ay, az), (bx, by, bz) = np.asarray(a, float).tolist(), np.asarray(b, float).tolist()
+    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
 
 
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
@@ -78,12 +92,11 @@ def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([axis * math.sin(angle / 2), [math.cos(angle / 2)]])
 
 
-@dataclass(frozen=True)
-class PhysicsState:
+class PhysicsState(NamedTuple):
     """PyBullet's state of the robot after a physics step, world frame: the base link frame's
     position (m) and rotation (base -> world), the base inertial frame's position (m) and
     velocity (m/s), the base frame origin's velocity (m/s) and the angular velocity (rad/s), the
-    actuated joints' angles (rad) and rates (rad/s)."""
+    actuated joints' angles (rad) and rates (rad/s). A named tuple: two are made every tick."""
 
     base_position: np.ndarray
     base_rotation: np.ndarray
@@ -120,6 +133,7 @@ class Emulator:
         faults = self.hw.faults
         if faults.torque_limit_scale != 1.0:
             self.effort_limit = self.effort_limit * faults.torque_limit_scale
+        self._negative_effort_limit = -self.effort_limit
         self.imu_noise = self.hw.imu if faults.imu_noise_scale == 1.0 else dataclasses.replace(
             self.hw.imu, **{name: getattr(self.hw.imu, name) * faults.imu_noise_scale
                             for name in ("gyro_std", "gyro_bias_walk", "accel_std", "accel_bias_walk",
@@ -264,8 +278,10 @@ class Emulator:
             return "repeated"
         arrays = (command.tau_ff, command.q_des, command.qd_des, command.kp, command.kd)
         n = len(self.body.joint_ids)
-        if (any(np.shape(a) != (n,) or not np.all(np.isfinite(a)) for a in arrays)
-                or np.any(command.kp < 0) or np.any(command.kd < 0)):
+        if any(np.shape(a) != (n,) for a in arrays):
+            return "invalid"
+        values = np.concatenate(arrays)  # one check of all five (a command arrives every tick)
+        if not np.isfinite(values).all() or (values[3 * n:] < 0).any():  # the gains kp, kd
             return "invalid"
         return None
 
@@ -307,10 +323,11 @@ class Emulator:
         else:
             c = self.active
             tau = c.tau_ff + c.kp * (c.q_des - q) + c.kd * (c.qd_des - qd)
-        tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        tau = np.minimum(np.maximum(tau, self._negative_effort_limit), self.effort_limit)  # as np.clip
         # At the velocity limit the motor can only brake (back-EMF).
         over = np.abs(qd) >= self.velocity_limit
-        tau = np.where(over & (np.sign(tau) == np.sign(qd)), 0.0, tau)
+        if over.any():
+            tau = np.where(over & (np.sign(tau) == np.sign(qd)), 0.0, tau)
         return tau
 
     # ----------------------------------------------------------------- physics
@@ -335,11 +352,13 @@ class Emulator:
 
     def _push_now(self, t: float) -> tuple[np.ndarray, int, np.ndarray]:
         """The push acting at time t (s): force (N, world), link index, point (m, world)."""
+        if not self.scenario.pushes:  # twice a tick: no arrays to make
+            return _NO_PUSH
         for push in self.scenario.pushes:
             if push.start <= t + 1e-9 < push.start + push.duration - 1e-9:
                 pos, rot = self.body.link_frame(push.link)
                 return np.array(push.force, float), self.body.link_index[push.link], pos + rot @ np.array(push.point)
-        return np.zeros(3), -1, np.zeros(3)
+        return _NO_PUSH
 
     def fault_counts(self) -> dict[str, int]:
         """What the injected faults did so far: the link's (`LinkFaults.counts`) and the commands
@@ -407,7 +426,7 @@ class Emulator:
         qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)
         quat = np.array(self.body._quat_from_matrix(rot))
         gyro = rot.T @ state.base_angular_velocity + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
-        specific_force = rot.T @ (self.base_acceleration + np.array([0.0, 0.0, GRAVITY]))
+        specific_force = rot.T @ (self.base_acceleration + _GRAVITY_UP)
         accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
         error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
         imu_quat = _quat_multiply(quat, _small_rotation(error))
