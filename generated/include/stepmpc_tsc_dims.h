@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash b3a434c8b2bd70c0b82d752593db5cafc4015b0aa09fd1278898011e27be593a. */
+ * Input hash 2326c9e0ad7380ff8f2a485b8f36c78d5266eca8f1eb692fad495ce6e6e9f0bd. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
