@@ -6,8 +6,8 @@ The QP, in OSQP's standard form::
     subject to  l <= A z <= u
 
 with decision vector z = [x_1 .. x_N, u~_0 .. u~_{N-1}, delta_c_1, delta_c_2] and the parameter
-vector p laid out by `stepmpc.lmpc_abi` (x_t, u_t, x_ref, eta, Ts, plane, nominal
-steps, foot yaw, foot lengths). x_0 = x_t is substituted (eq. (1), last line).
+vector p laid out by `stepmpc.lmpc_abi` (x_t, the stages' linearisation points x_lin, u_lin, x_ref,
+eta, Ts, plane, nominal steps, foot yaw, foot lengths). x_0 = x_t is substituted (eq. (1), last line).
 
 Scaled inputs: the QP's input variables are u~_k = S^-1 u_k with S = diag(M g (x3), M g l_s (x3)),
 l_s = INPUT_MOMENT_ARM: forces in body weights, moments in body weight times 5 cm. This changes
@@ -24,18 +24,27 @@ world frame, m about c. SRB dynamics, eq. (3):
 acceleration, the small-roll/pitch approximation of eq. (3)). M and ^B I come from the robot
 model (Pinocchio composite inertia in the nominal stance), never from typed-in numbers.
 
-Discretisation, eqs. (4)-(7), forward Euler about (x_t, u_t):
-    A = 1 + Ts df/dx,   B = Ts df/du,   d = x_t + Ts f(x_t, u_t) - A x_t - B u_t.
-Eq. (7) as printed omits the "+ x_t"; without it x_{k+1} would not equal x_t + Ts f at the
-linearisation point (a test checks this).
+Discretisation, eqs. (4)-(7), forward Euler about a linearisation point (x_lin_k, u_lin_k) per
+stage k = 0..N-1 (a linear time-varying MPC):
+    A_k = 1 + Ts df/dx,   B_k = Ts df/du,   d_k = x_lin_k + Ts f(x_lin_k, u_lin_k) - A_k x_lin_k - B_k u_lin_k.
+The paper linearises every stage about the current (x_t, u_t); with x_lin_k = x_t, u_lin_k = u_t
+this QP is that one, to the last bit (the runtime's `linearisation = "current"`). Why per stage:
+the lever term (c - p_c) x F of eq. (3) is bilinear, so about (x_t, u_t) a stage after a step
+applies its force with the current foot's lever (c_t - p_c,t) in B_k, and the step itself moves
+the angular acceleration only by I^-1 (delta_c x F_t) (through A_c); a force from the new foot to
+the CoM, which turns nothing, is predicted to pitch the torso by |delta_c| |F| (30 N m for 0.3 m
+at 100 N). The runtime's `"plan"` linearises each stage about the previous plan, with the foot
+standing at that stage (runtime/planner.py). Eq. (7) as printed omits the "+ x_lin"; without it
+x_{k+1} would not equal x_lin + Ts f at the linearisation point (a test checks this).
 
 Footstep adaptation, eq. (8). eta (N) is the runtime gait schedule, at most two ones. From it,
 eta1_k = eta_k prod_{j<k} (1 - eta_j) marks the first step and eta2_k = eta_k - eta1_k the second.
 delta_c_1 points from the current step c_t to the first new step and delta_c_2 from c_t to the
 second (as eq. (10) requires), so the jump of the state's c at the second step is their difference:
-    x_{k+1} = A x_k + B u_k + d + A_c (eta1_k delta_c_1 + eta2_k (delta_c_2 - delta_c_1)),
-A_c being the last three columns of A. The step taken at stage k carries u_k (the wrench of stage
-k acts at the new foot).
+    x_{k+1} = A_k x_k + B_k u_k + d_k + A_c,k (eta1_k delta_c_1 + eta2_k (delta_c_2 - delta_c_1)),
+A_c,k being the last three columns of A_k: A_k applied to the state after the jump. The step taken
+at stage k carries u_k (the wrench of stage k acts at the new foot), so the linearisation point of
+a stage with or after a step should hold the new foot in its c.
 
 Constraints (rows of A, in this order):
   dynamics (15 N), eq. (8), equalities;
@@ -143,7 +152,8 @@ def srb_dynamics(body: RigidBody) -> ca.Function:
 
 
 def srb_discrete(f: ca.Function) -> ca.Function:
-    """(A, B, d) of eqs. (4)-(7) at (x_t, u_t) with step ts (s); see the module docstring for d."""
+    """(A, B, d) of eqs. (4)-(7) at a linearisation point (x_t, u_t) with step ts (s); see the
+    module docstring for d."""
     x = ca.SX.sym("x_t", N_STATE)
     u = ca.SX.sym("u_t", N_INPUT)
     ts = ca.SX.sym("ts")
@@ -234,7 +244,9 @@ def build_qp(cfg: LmpcConfig, body: RigidBody) -> QpFunctions:
     def par(name):
         return p[pb[name].slice]
 
-    x_t, u_t, ts = par("x_t"), par("u_t"), par("ts")
+    x_t, ts = par("x_t"), par("ts")
+    x_lin = ca.reshape(par("x_lin"), N_STATE, n)  # column k is stage k's point (row-major (N, 15) block)
+    u_lin = ca.reshape(par("u_lin"), N_INPUT, n)
     x_ref = ca.reshape(par("x_ref"), N_STATE, n)  # column k-1 is x_ref_k (row-major (N, 15) block)
     eta = par("eta")
     normal_raw, offset_raw = par("plane_normal"), par("plane_offset")
@@ -251,8 +263,6 @@ def build_qp(cfg: LmpcConfig, body: RigidBody) -> QpFunctions:
 
     f = srb_dynamics(body)
     discrete = srb_discrete(f)
-    a_mat, b_mat, d_vec = discrete(x_t, u_t, ts)
-    a_c = a_mat[:, 12:15]
     eta1, eta2 = step_indicators(eta)
 
     rows: list[tuple] = []
@@ -262,12 +272,13 @@ def build_qp(cfg: LmpcConfig, body: RigidBody) -> QpFunctions:
         row_blocks[name] = (len(rows), len(block_rows))
         rows.extend(block_rows)
 
-    # Eq. (8): x_{k+1} - A x_k - B u_k - A_c (jump) = d, with x_0 = x_t.
+    # Eq. (8): x_{k+1} - A_k x_k - B_k u_k - A_c,k (jump) = d_k, with x_0 = x_t.
     dynamics = []
     for k in range(n):
+        a_k, b_k, d_k = discrete(x_lin[:, k], u_lin[:, k], ts)
         x_k = x_t if k == 0 else xs[:, k - 1]
         jump = eta1[k] * dc1 + eta2[k] * (dc2 - dc1)
-        residual = xs[:, k] - a_mat @ x_k - b_mat @ us[:, k] - a_c @ jump - d_vec
+        residual = xs[:, k] - a_k @ x_k - b_k @ us[:, k] - a_k[:, 12:15] @ jump - d_k
         dynamics += [(residual[i], 0.0, 0.0) for i in range(N_STATE)]
     add_block("dynamics", dynamics)
 

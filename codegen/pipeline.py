@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.config import Config, to_plain
+from stepmpc.config.lmpc import RUNTIME_FIELDS
 from stepmpc.model import RobotModel
 from stepmpc.paths import MANIFEST, source_file
 
@@ -98,11 +99,16 @@ def build_functions(config: Config, body):
 
 
 # --- stage 3 ---------------------------------------------------------------------------------
+def codegen_lmpc_settings(cfg) -> dict:
+    """The LMPC config the generated code depends on: all of it but `RUNTIME_FIELDS`."""
+    return {k: v for k, v in to_plain(cfg).items() if k not in RUNTIME_FIELDS}
+
+
 def input_record(config: Config, body, model: RobotModel) -> dict:
     """Everything the output depends on, with the hash of each part and of the whole."""
     parts = {
         **tsc_codegen.input_parts(config, model),
-        "config.lmpc": _sha256(json.dumps(to_plain(config.lmpc), sort_keys=True).encode()),
+        "config.lmpc": _sha256(json.dumps(codegen_lmpc_settings(config.lmpc), sort_keys=True).encode()),
         "config.robot": _sha256(json.dumps(to_plain(config.robot), sort_keys=True).encode()),
         "rigid_body": _sha256(json.dumps([repr(body.mass), repr(body.com_height),
                                           [repr(v) for v in body.inertia.ravel()]]).encode()),
@@ -128,7 +134,8 @@ def setup_parameters(config: Config, body) -> np.ndarray:
     ref = np.tile(x_t, (n, 1))
     ref[:, 0] = 0.3 * ts * np.arange(1, n + 1)
     p[blocks["x_t"].slice] = x_t
-    p[blocks["u_t"].slice] = [0.0, 0.0, body.mass * 9.81, 0.0, 0.0, 0.0]
+    p[blocks["x_lin"].slice] = np.tile(x_t, n)  # every stage about x_t and the weight (the paper's)
+    p[blocks["u_lin"].slice] = np.tile([0.0, 0.0, body.mass * 9.81, 0.0, 0.0, 0.0], n)
     p[blocks["x_ref"].slice] = ref.ravel()
     p[blocks["eta"].offset + n // 2] = 1.0
     p[blocks["ts"].slice] = ts

@@ -1,6 +1,7 @@
 """The same LMPC in Python: the QP built by CasADi's virtual machine and solved by osqp-python
-(the "Python path" of `stepmpc bench lmpc` and the reference of the parity tests), and a second,
-independent solver (proxsuite) on the same QP data.
+(the "Python path" of `stepmpc bench lmpc` and the reference of the parity tests), a second,
+independent solver (proxsuite) on the same QP data, and the SRB model of eqs. (3)-(8) written
+again in numpy (no CasADi), linearised per stage by finite differences.
 
 QP form as in `formulation`: min 1/2 z'Pz + q'z  s.t.  l <= Az <= u.
 """
@@ -13,6 +14,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from stepmpc.config import Config
+from stepmpc.lmpc_abi import N_INPUT, N_STATE, LmpcParameters
+from stepmpc.model import GRAVITY
 
 from . import pipeline
 from .formulation import QpFunctions
@@ -47,10 +50,15 @@ class PythonLmpc:
                          **pipeline.osqp_settings(config.lmpc))
 
     def qp_data(self, p: np.ndarray) -> QpData:
-        values = self.functions.qp_data(p=p)
+        return self.qp_data_of(self.functions, p)
+
+    @staticmethod
+    def qp_data_of(functions: QpFunctions, p: np.ndarray) -> QpData:
+        """The QP of `functions` at packed parameters p, from CasADi's virtual machine."""
+        values = functions.qp_data(p=p)
 
         def csc(name):
-            s = self.functions.qp_data.sparsity_out(name)
+            s = functions.qp_data.sparsity_out(name)
             return sp.csc_matrix((np.asarray(values[name].nonzeros(), float), np.asarray(s.row()),
                                   np.asarray(s.colind())), shape=s.shape)
 
@@ -116,3 +124,60 @@ class ProxsuiteSolver:
 
     def split(self, qp: QpData):
         return self._split(qp)
+
+
+def _rotation_rpy(theta) -> np.ndarray:
+    r, p, y = theta
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def numpy_srb(x: np.ndarray, u: np.ndarray, mass: float, inertia: np.ndarray) -> np.ndarray:
+    """xdot of eq. (3) (SI, world; x (15), u (6) as in `stepmpc.lmpc_abi`), the body inertia
+    (kg m^2, body axes) rotated into the world frame."""
+    rot = _rotation_rpy(x[3:6])
+    torque = np.cross(x[12:15] - x[0:3], u[0:3]) + u[3:6]
+    return np.concatenate([x[6:9], x[9:12], u[0:3] / mass + [0, 0, -GRAVITY],
+                           rot @ np.linalg.solve(inertia, rot.T @ torque), np.zeros(3)])
+
+
+def _jacobian(fun, at: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Central differences."""
+    cols = []
+    for i in range(at.size):
+        step = np.zeros(at.size)
+        step[i] = eps
+        cols.append((fun(at + step) - fun(at - step)) / (2 * eps))
+    return np.array(cols).T
+
+
+def numpy_srb_discrete(x: np.ndarray, u: np.ndarray, ts: float, mass: float, inertia: np.ndarray):
+    """(A, B, d) of eqs. (4)-(7) at the linearisation point (x, u), step ts (s), by central
+    differences of `numpy_srb` (accurate to about 1e-8 relative)."""
+    f = numpy_srb(x, u, mass, inertia)
+    a = np.eye(N_STATE) + ts * _jacobian(lambda v: numpy_srb(v, u, mass, inertia), x)
+    b = ts * _jacobian(lambda v: numpy_srb(x, v, mass, inertia), u)
+    return a, b, x + ts * f - a @ x - b @ u
+
+
+def numpy_rollout(params: LmpcParameters, u: np.ndarray, delta_c_1: np.ndarray, delta_c_2: np.ndarray,
+                  mass: float, inertia: np.ndarray) -> np.ndarray:
+    """States x_0..x_N (N+1, 15) of eq. (8) from x_0 = x_t under inputs u (N, 6) and the step
+    displacements delta_c_i (m, from c_t), stage k linearised about (x_lin_k, u_lin_k) (x_t and
+    u_t when those are None): x_{k+1} = A_k (x_k + jump_k) + B_k u_k + d_k."""
+    n = params.eta.size
+    x_lin = np.broadcast_to(params.x_t, (n, N_STATE)) if params.x_lin is None else params.x_lin
+    u_lin = np.broadcast_to(params.u_t, (n, N_INPUT)) if params.u_lin is None else params.u_lin
+    xs, placed, c_offset = [np.asarray(params.x_t, float)], 0, np.zeros(3)
+    for k in range(n):
+        x_k = xs[-1].copy()
+        if params.eta[k]:
+            target = (delta_c_1, delta_c_2)[placed]
+            placed += 1
+            x_k[12:15] += target - c_offset
+            c_offset = target
+        a, b, d = numpy_srb_discrete(x_lin[k], u_lin[k], params.ts, mass, inertia)
+        xs.append(a @ x_k + b @ u[k] + d)
+    return np.array(xs)

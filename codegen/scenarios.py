@@ -10,7 +10,7 @@ Units SI, world frame x forward, y left, z up.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -75,3 +75,20 @@ def walking_sequence(count: int, horizon: int, ts: float, mass: float, com_heigh
     rng = np.random.default_rng(seed)
     return [walking_problem(k * gait.tick, horizon, ts, mass, com_height, foot_lengths, gait, rng)
             for k in range(count)]
+
+
+def along_the_reference(problem: LmpcParameters, mass: float, rng: np.random.Generator,
+                        noise: float = 1.0) -> LmpcParameters:
+    """`problem` linearised per stage (the runtime's "plan" setting) about a plan-like trajectory:
+    stage k about x_ref_k (x_t at k = 0) with the foot standing at stage k in c (the nominal steps
+    from their scheduled stages on) and a perturbed weight wrench (N, N m), `noise` scaling the
+    perturbations as in `Gait.noise`."""
+    n = problem.eta.size
+    x_lin = np.vstack([problem.x_t, problem.x_ref[:-1]])
+    x_lin[:, 0:12] += noise * rng.normal(0.0, [0.01, 0.01, 0.005, 0.02, 0.02, 0.02,
+                                               0.05, 0.05, 0.02, 0.1, 0.1, 0.1], (n, 12))
+    feet = np.vstack([problem.x_t[12:15], problem.nominal_steps])
+    x_lin[:, 12:15] = feet[np.minimum(np.cumsum(problem.eta), 2).astype(int)]
+    u_lin = (np.array([0.0, 0.0, mass * GRAVITY, 0.0, 0.0, 0.0])
+             + noise * rng.normal(0.0, [5, 5, 10, 1, 1, 0.5], (n, 6)))
+    return replace(problem, x_lin=x_lin, u_lin=u_lin)

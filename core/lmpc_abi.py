@@ -7,7 +7,9 @@ on the horizon N. Units SI, world frame x forward / y left / z up.
 
 Parameter vector p, in this order (name: shape):
   x_t (15)        current state [p_c, Theta, p_c_dot, Theta_dot, c] (m, rad, m/s, rad/s, m)
-  u_t (6)         current wrench [F (N, world), m (N m, world, about c)]: the linearisation input
+  x_lin (N, 15)   linearisation state of stage k = 0..N-1 (as x_t; c the foot standing at stage k), row-major
+  u_lin (N, 6)    linearisation wrench of stage k = 0..N-1 [F (N, world), m (N m, world, about c)]
+                  (eqs. (5)-(7) per stage; every row x_t and u_t: the paper's linearisation)
   x_ref (N, 15)   reference states for k = 1..N, row-major
   eta (N)         gait schedule, 1 where a step is taken at stage k = 0..N-1 (at most two ones)
   ts (1)          prediction step Ts, s
@@ -65,7 +67,7 @@ def _blocks(entries: list[tuple[str, tuple[int, ...]]]) -> dict[str, Block]:
 def parameter_blocks(horizon: int) -> dict[str, Block]:
     """The parameter vector's blocks, in order, for horizon N (cached: do not mutate)."""
     return _blocks([
-        ("x_t", (N_STATE,)), ("u_t", (N_INPUT,)), ("x_ref", (horizon, N_STATE)), ("eta", (horizon,)),
+        ("x_t", (N_STATE,)), ("x_lin", (horizon, N_STATE)), ("u_lin", (horizon, N_INPUT)), ("x_ref", (horizon, N_STATE)), ("eta", (horizon,)),
         ("ts", (1,)), ("plane_normal", (3,)), ("plane_offset", (1,)), ("nominal_steps", (2, N_STEP)),
         ("foot_yaw", (3,)), ("foot_lengths", (2,)),
     ])
@@ -105,7 +107,8 @@ class LmpcParameters:
     """One LMPC problem (Ding et al. 2022, sec. II); N is the generated horizon.
 
     x_t (15): current state, as in the module docstring.
-    u_t (6): current wrench, the linearisation point of eqs. (5)-(7) (N, N m; world).
+    u_t (6): current wrench (N, N m; world, about c): the linearisation input of eqs. (5)-(7) at
+        every stage when u_lin is None (the paper's setting).
     x_ref (N, 15): reference states for k = 1..N.
     eta (N): gait schedule, eta[k] = 1 if a step is taken at stage k = 0..N-1 (eq. (8)); at most
         two ones. The first one places step 1 (c_t + delta_c_1), the second step 2 (c_t + delta_c_2).
@@ -117,6 +120,10 @@ class LmpcParameters:
     foot_yaw (3): world yaw of the stance foot (rad): the current foot, the foot placed at step 1,
         the foot placed at step 2 (per step; the cone of stage k uses the foot standing at k).
     heel_length, toe_length: l_h, l_t of the line foot, m (0 and 0: point foot), eq. (12).
+    x_lin (N, 15), u_lin (N, 6): the linearisation point (x_lin_k, u_lin_k) of stage k = 0..N-1
+        (units and frames of x_t and u_t; x_lin_k's c the stance foot at stage k, the new one from a
+        step's stage on; u_lin_k's moment about it). None: x_t (u_t) at every stage, the paper's
+        linearisation about the current state and wrench.
     """
 
     x_t: np.ndarray
@@ -130,12 +137,16 @@ class LmpcParameters:
     foot_yaw: np.ndarray
     heel_length: float
     toe_length: float
+    x_lin: np.ndarray | None = None
+    u_lin: np.ndarray | None = None
 
     def pack(self, horizon: int, out: np.ndarray | None = None) -> np.ndarray:
         """The parameter vector of this layout, validated; written into `out` if given."""
         blocks = parameter_blocks(horizon)
         out = np.empty(size(blocks)) if out is None else out
-        values = (self.x_t, self.u_t, self.x_ref, self.eta, self.ts, self.plane_normal, self.plane_offset,
+        x_lin = _every_stage(self.x_t, "x_t", N_STATE, horizon) if self.x_lin is None else self.x_lin
+        u_lin = _every_stage(self.u_t, "u_t", N_INPUT, horizon) if self.u_lin is None else self.u_lin
+        values = (self.x_t, x_lin, u_lin, self.x_ref, self.eta, self.ts, self.plane_normal, self.plane_offset,
                   self.nominal_steps, self.foot_yaw, (self.heel_length, self.toe_length))
         for block, value in zip(blocks.values(), values):
             shape = np.shape(value)
@@ -147,6 +158,14 @@ class LmpcParameters:
             raise ValueError(f"LMPC parameter {', '.join(bad)}: not finite")
         check_parameter_ranges(out, blocks)
         return out
+
+
+def _every_stage(value, name: str, width: int, horizon: int) -> np.ndarray:
+    """`value` (a state or a wrench of `width`) repeated for the N stages (a read-only view)."""
+    value = np.asarray(value, float)
+    if value.shape != (width,):
+        raise ValueError(f"LMPC parameter {name}: shape {value.shape}, expected ({width},)")
+    return np.broadcast_to(value, (horizon, width))
 
 
 def check_parameter_ranges(p: np.ndarray, blocks) -> None:

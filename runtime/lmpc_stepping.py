@@ -116,7 +116,8 @@ class LmpcStepping:
                 self.geometry.com_height, tick.plane, tick.yaw_ref, command.yaw_rate,
                 nominal_steps(nominal_step, phase.swing, first_yaw, velocity_heading, phase.duration,
                               self.geometry.step_width, tick.plane),
-                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration])
+                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration],
+                now, self._planned_stance == phase.stance)
             self._last_plan_time = now
             if self._worker is not None:
                 self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())

@@ -13,6 +13,15 @@ the commanded heading. (A reference advancing straight at the commanded velocity
 stop its sway between the feet: the LMPC then narrowed the steps toward the CoM, and lost the
 lateral balance after the push.)
 
+Linearisation (eqs. (5)-(7), `LmpcConfig.linearisation`): "current" linearises every stage about
+(x_t, u_t), as the paper; "plan" stage k about the previous usable plan read at the stage's time
+(states interpolated, the wrench of the stage), its c replaced by the foot standing at stage k of
+this problem's schedule eta: the stance now, then the plan's step 1 and step 2 (after a touchdown,
+the plan of the stance before: its step 2, then the nominal second step). Before the first plan of a
+walking sequence: x_t and the weight, the feet at the nominal steps. The lever (c - p_c) x F is
+bilinear; about x_t a stage after a step turns the body with the old foot's lever
+(codegen/formulation.py).
+
 Fault handling: a solve that is not usable (iteration cap, infeasible, ...) keeps the previous
 plan, read further along in time (the plan "shifted"), and is counted by the caller.
 Units SI; world frame.
@@ -104,10 +113,11 @@ class LmpcPlanner:
 
     def parameters(self, com, com_velocity, rotation, angular_velocity, stance, wrench, eta, ts: float,
                    height: float, plane: TerrainPlane, yaw_ref: float, yaw_rate: float, nominal_steps,
-                   foot_yaw) -> LmpcParameters:
+                   foot_yaw, now: float, plan_is_for_stance: bool) -> LmpcParameters:
         """The problem of the module docstring (arguments SI, world frame; `height` the nominal CoM
         height above the terrain `plane`, on which the new steps are placed (eq. (9));
-        `nominal_steps` (2, 3) the footstep regulariser's targets)."""
+        `nominal_steps` (2, 3) the footstep regulariser's targets; `now` (s) the state's time;
+        `plan_is_for_stance` whether the plan was solved for this stance, not the one before)."""
         x_t = np.concatenate([com, pin.rpy.matrixToRpy(rotation), com_velocity, angular_velocity, stance])
         x_t[5] = yaw_ref + np.angle(np.exp(1j * (x_t[5] - yaw_ref)))  # yaw unwrapped next to the reference
         steps = np.arange(1, self.horizon + 1) * ts
@@ -117,10 +127,34 @@ class LmpcPlanner:
         x_ref[:, 5] = yaw_ref + yaw_rate * steps
         x_ref[:, 11] = yaw_rate
         x_ref[:, 12:15] = stance
-        return LmpcParameters(x_t=x_t, u_t=np.asarray(wrench, float), x_ref=x_ref, eta=np.asarray(eta, float),
+        u_t = np.asarray(wrench, float)
+        x_lin = u_lin = None
+        if self.cfg.linearisation == "plan":
+            x_lin, u_lin = self.plan_linearisation(x_t, u_t, eta, ts, now, nominal_steps, plan_is_for_stance)
+        return LmpcParameters(x_t=x_t, u_t=u_t, x_ref=x_ref, eta=np.asarray(eta, float),
                               ts=ts, plane_normal=np.array(plane.normal), plane_offset=plane.offset,
                               nominal_steps=np.asarray(nominal_steps, float), foot_yaw=np.asarray(foot_yaw, float),
-                              heel_length=self.heel_length, toe_length=self.toe_length)
+                              heel_length=self.heel_length, toe_length=self.toe_length, x_lin=x_lin, u_lin=u_lin)
+
+    def plan_linearisation(self, x_t, u_t, eta, ts: float, now: float, nominal_steps,
+                           plan_is_for_stance: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The "plan" linearisation points (x_lin (N, 15), u_lin (N, 6)) of the module docstring for
+        stages k = 0..N-1 at times now + k ts (s), world frame; x_t and u_t (the weight before the
+        first plan) where there is no plan."""
+        n = self.horizon
+        if self.plan is None:
+            x_lin, u_lin = np.tile(x_t, (n, 1)), np.tile(u_t, (n, 1))
+            feet = (x_t[12:15], nominal_steps[0], nominal_steps[1])
+        else:
+            tau = np.maximum(0.0, now + ts * np.arange(n) - self.plan_time) / self.plan_ts
+            k = np.minimum(tau.astype(int), n - 1)
+            frac = np.minimum(tau - k, 1.0)[:, None]
+            x_lin = (1.0 - frac) * self.plan.x[k] + frac * self.plan.x[k + 1]
+            u_lin = self.plan.u[k]
+            feet = ((x_t[12:15], self.plan.step1, self.plan.step2) if plan_is_for_stance
+                    else (x_t[12:15], self.plan.step2, nominal_steps[1]))
+        x_lin[:, 12:15] = np.asarray(feet)[np.minimum(np.cumsum(eta), 2).astype(int)]
+        return x_lin, u_lin
 
     def solve(self, params: LmpcParameters, now: float) -> LmpcSolution:
         """Solve; a usable solution becomes the plan from time `now` (s)."""

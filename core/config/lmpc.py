@@ -1,19 +1,21 @@
 """LMPC settings (`config/lmpc.toml`): horizon, weights, contact and reachability limits, and the
 OSQP settings baked into the generated solver (Ding et al. 2022, sec. II).
 
-Everything here is codegen-time: changing a value makes `stepmpc codegen --check` fail until the
-C is regenerated. Runtime quantities (state, reference, gait schedule, Ts, terrain plane, nominal
+Everything here is codegen-time (changing a value makes `stepmpc codegen --check` fail until the
+C is regenerated) except the fields of RUNTIME_FIELDS, which the runtime reads. Runtime quantities (state, reference, gait schedule, Ts, terrain plane, nominal
 steps, foot yaw and lengths) are parameters of the generated solver, not config.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from .loader import check
 
 N_STATE = 15  # x = [p_c, Theta, p_c_dot, Theta_dot, c], Ding et al. 2022, eq. (3)
 N_INPUT = 6   # u = [F, m]
+RUNTIME_FIELDS = ("linearisation",)  # read by the runtime, not by codegen (not in the codegen input hash)
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,9 @@ class LmpcConfig:
     big_m: float = field(metadata=check(gt=0.0, unit="m", doc="M_b of eq. (11)"))
     weights: LmpcWeights
     osqp: OsqpSettings
+    linearisation: Literal["current", "plan"] = field(metadata=check(
+        doc="stage linearisation point of eqs. (5)-(7): the current state and wrench at every stage "
+            "(the paper), or the previous plan at each stage's time with its stance foot (runtime/planner.py)"))
 
     def validate(self) -> None:
         if self.n_leg_extension >= self.horizon:

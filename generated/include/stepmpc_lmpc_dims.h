@@ -1,12 +1,12 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
+ * Input hash ebabc167cea205a8a9572eb7c6d75ee3e579b04265788bf40ae0711fce1ef783. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
 #define STEPMPC_LMPC_N 10          /* horizon */
 #define STEPMPC_LMPC_NX 15
 #define STEPMPC_LMPC_NU 6
-#define STEPMPC_LMPC_NP 197         /* parameters */
+#define STEPMPC_LMPC_NP 401         /* parameters */
 #define STEPMPC_LMPC_NZ 216         /* QP variables */
 #define STEPMPC_LMPC_NC 266         /* QP constraints */
 #define STEPMPC_LMPC_NNZ_P 216
@@ -73,15 +73,16 @@
 
 /* Offsets into the parameter vector p */
 #define STEPMPC_LMPC_P_X_T 0  /* (15,) */
-#define STEPMPC_LMPC_P_U_T 15  /* (6,) */
-#define STEPMPC_LMPC_P_X_REF 21  /* (10, 15) */
-#define STEPMPC_LMPC_P_ETA 171  /* (10,) */
-#define STEPMPC_LMPC_P_TS 181  /* (1,) */
-#define STEPMPC_LMPC_P_PLANE_NORMAL 182  /* (3,) */
-#define STEPMPC_LMPC_P_PLANE_OFFSET 185  /* (1,) */
-#define STEPMPC_LMPC_P_NOMINAL_STEPS 186  /* (2, 3) */
-#define STEPMPC_LMPC_P_FOOT_YAW 192  /* (3,) */
-#define STEPMPC_LMPC_P_FOOT_LENGTHS 195  /* (2,) */
+#define STEPMPC_LMPC_P_X_LIN 15  /* (10, 15) */
+#define STEPMPC_LMPC_P_U_LIN 165  /* (10, 6) */
+#define STEPMPC_LMPC_P_X_REF 225  /* (10, 15) */
+#define STEPMPC_LMPC_P_ETA 375  /* (10,) */
+#define STEPMPC_LMPC_P_TS 385  /* (1,) */
+#define STEPMPC_LMPC_P_PLANE_NORMAL 386  /* (3,) */
+#define STEPMPC_LMPC_P_PLANE_OFFSET 389  /* (1,) */
+#define STEPMPC_LMPC_P_NOMINAL_STEPS 390  /* (2, 3) */
+#define STEPMPC_LMPC_P_FOOT_YAW 396  /* (3,) */
+#define STEPMPC_LMPC_P_FOOT_LENGTHS 399  /* (2,) */
 
 /* Offsets into the decision vector z */
 #define STEPMPC_LMPC_Z_X 0  /* (10, 15) */
@@ -105,6 +106,6 @@
 #define STEPMPC_LMPC_CASADI_SZ_ARG 3
 #define STEPMPC_LMPC_CASADI_SZ_RES 5
 #define STEPMPC_LMPC_CASADI_SZ_IW 0
-#define STEPMPC_LMPC_CASADI_SZ_W 157
+#define STEPMPC_LMPC_CASADI_SZ_W 808
 
 #endif

@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 06687bb290152efc9ecefe6877a405f5bb761b9a027e0ae8dd0b54d4e9c54640. */
+ * Input hash ebabc167cea205a8a9572eb7c6d75ee3e579b04265788bf40ae0711fce1ef783. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 

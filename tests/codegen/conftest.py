@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from stepmpc.codegen import pipeline
-from stepmpc.codegen.scenarios import walking_sequence
+from stepmpc.codegen.scenarios import along_the_reference, walking_sequence
 
 
 @pytest.fixture(scope="session")
@@ -33,5 +33,19 @@ def problems(config, body):
 
 
 @pytest.fixture(scope="session")
+def staged_problems(problems, body):
+    """Every fourth problem linearised per stage about a plan-like trajectory, the step's foot in c
+    from its stage on (the runtime's "plan" setting; seeded)."""
+    rng = np.random.default_rng(11)
+    return [along_the_reference(p, body.mass, rng) for p in problems[::4]]
+
+
+@pytest.fixture(scope="session")
 def vectors(problems, config):
+    """Packed `problems`: every stage linearised about (x_t, u_t), the paper's setting."""
     return np.array([p.pack(config.lmpc.horizon) for p in problems])
+
+
+@pytest.fixture(scope="session")
+def staged_vectors(staged_problems, config):
+    return np.array([p.pack(config.lmpc.horizon) for p in staged_problems])

@@ -10,13 +10,14 @@ from stepmpc.lmpc_abi import LmpcStatus
 
 
 @pytest.fixture(scope="module")
-def solved(config, functions, solver, vectors):
-    """(p, C solution, C z, osqp-python z, proxsuite z, QP) for each problem."""
+def solved(config, functions, solver, vectors, staged_vectors):
+    """(p, C solution, C z, osqp-python z, proxsuite z, QP) for each problem: the gait linearised
+    about (x_t, u_t), then its every fourth problem linearised per stage."""
     reference = PythonLmpc(config, functions)
     peer = ProxsuiteSolver(functions.n_variables, eps_abs=1e-9)
     solver.reset()
     out = []
-    for p in vectors:
+    for p in np.vstack([vectors, staged_vectors]):
         sol = solver.solve_vector(p)
         qp = reference.qp_data(p)
         out.append((p, sol, solver.qp_solution(), reference.solve_qp(qp).x, peer.solve(qp), qp))
@@ -81,7 +82,7 @@ def test_constraints_hold(solved, solver, config):
     tol = CONSTRAINT_TOL
     for p, sol, *_ in solved:
         par = _plan(p, sol, n)
-        a, b, d = solver.srb_discrete(par["x_t"], par["u_t"], float(par["ts"][0]))
+        ts = float(par["ts"][0])
         eta = par["eta"]
         steps = np.flatnonzero(eta)
         normal = par["plane_normal"] / np.linalg.norm(par["plane_normal"])
@@ -94,6 +95,7 @@ def test_constraints_hold(solved, solver, config):
             jump = np.zeros(3)
             if k in jumps:
                 jump, c_now = jumps[k] - c_now, jumps[k]
+            a, b, d = solver.srb_discrete(par["x_lin"][k], par["u_lin"][k], ts)  # stage k's point
             predicted = a @ sol.x[k] + b @ sol.u[k] + d + a[:, 12:15] @ jump
             assert np.max(np.abs(sol.x[k + 1] - predicted)) <= tol
             assert np.max(np.abs(sol.x[k + 1][12:15] - (c_t + c_now))) <= tol

@@ -28,7 +28,8 @@ def problem(planner, robot_model, velocity=(0.3, 0.0), plane=FLAT):
     return planner.parameters(
         com, np.array([*velocity, 0.0]), np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]),
         eta, planner.cfg.nominal_ts, 0.58, plane, 0.0, 0.0,
-        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25, plane), [0.0, 0.0, 0.0])
+        nominal_steps(first, "left", 0.0, np.array(velocity), 0.3, 0.25, plane), [0.0, 0.0, 0.0],
+        now=0.0, plan_is_for_stance=False)
 
 
 def test_reference_is_the_pendulum_about_the_stance_then_about_the_nominal_step(planner, robot_model):
@@ -97,7 +98,7 @@ def single_stance(planner, robot_model, velocity: float):
     params = planner.parameters(
         com, com_velocity, np.eye(3), np.zeros(3), stance, np.array([0, 0, mass * GRAVITY, 0, 0, 0]), eta, ts,
         height, FLAT, 0.0, 0.0, nominal_steps(np.array([*first, 0.0]), "left", 0.0, np.zeros(2), 0.3, 0.25, FLAT),
-        [0.0, 0.0, 0.0])
+        [0.0, 0.0, 0.0], now=0.0, plan_is_for_stance=False)
     solution = planner.solve(params, now=0.0)
     assert solution.status.usable, solution.status
     return solution, params
