@@ -7,7 +7,7 @@ on the horizon N. Units SI, world frame x forward / y left / z up.
 
 Parameter vector p, in this order (name: shape):
   x_t (15)        current state [p_c, Theta, p_c_dot, Theta_dot, c] (m, rad, m/s, rad/s, m)
-  x_lin (N, 15)   linearisation state of stage k = 0..N-1 (as x_t; c the foot standing at stage k), row-major
+  x_lin (N, 15)   linearisation state of stage k = 0..N-1, row-major (as x_t; c the foot standing at k)
   u_lin (N, 6)    linearisation wrench of stage k = 0..N-1 [F (N, world), m (N m, world, about c)]
                   (eqs. (5)-(7) per stage; every row x_t and u_t: the paper's linearisation)
   x_ref (N, 15)   reference states for k = 1..N, row-major
@@ -67,9 +67,9 @@ def _blocks(entries: list[tuple[str, tuple[int, ...]]]) -> dict[str, Block]:
 def parameter_blocks(horizon: int) -> dict[str, Block]:
     """The parameter vector's blocks, in order, for horizon N (cached: do not mutate)."""
     return _blocks([
-        ("x_t", (N_STATE,)), ("x_lin", (horizon, N_STATE)), ("u_lin", (horizon, N_INPUT)), ("x_ref", (horizon, N_STATE)), ("eta", (horizon,)),
-        ("ts", (1,)), ("plane_normal", (3,)), ("plane_offset", (1,)), ("nominal_steps", (2, N_STEP)),
-        ("foot_yaw", (3,)), ("foot_lengths", (2,)),
+        ("x_t", (N_STATE,)), ("x_lin", (horizon, N_STATE)), ("u_lin", (horizon, N_INPUT)),
+        ("x_ref", (horizon, N_STATE)), ("eta", (horizon,)), ("ts", (1,)), ("plane_normal", (3,)),
+        ("plane_offset", (1,)), ("nominal_steps", (2, N_STEP)), ("foot_yaw", (3,)), ("foot_lengths", (2,)),
     ])
 
 

@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash ebabc167cea205a8a9572eb7c6d75ee3e579b04265788bf40ae0711fce1ef783. */
+ * Input hash 6df43becab8c52f41b62c347aef205576d62889518122098689912a3da4de51e. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 

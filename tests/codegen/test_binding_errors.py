@@ -27,9 +27,11 @@ def test_bad_parameter_named(solver, problems, change, name):
 def test_bad_vector(solver, vectors):
     with pytest.raises(ValueError, match="shape"):
         solver.solve_vector(vectors[0][:-1])
+    from stepmpc.lmpc_abi import parameter_blocks
+
     p = vectors[0].copy()
-    p[20] = np.nan
-    with pytest.raises(ValueError, match="u_t"):
+    p[parameter_blocks(solver.horizon)["u_lin"].offset + 5] = np.nan
+    with pytest.raises(ValueError, match="u_lin"):
         solver.solve_vector(p)
 
 

@@ -112,6 +112,8 @@ REFUSALS = [
     pytest.param("lmpc.toml", {"delta_c_max": [0.4, 0.3]}, "delta_c_max", "3 elements",
                  id="lmpc-wrong-vector-length"),
     pytest.param("lmpc.toml", {"osqp.alpha": 2.5}, "osqp.alpha", "< 2.0", id="lmpc-osqp-alpha-too-large"),
+    pytest.param("lmpc.toml", {"linearisation": "previous"}, "linearisation", "must be one of",
+                 id="lmpc-unknown-linearisation"),
     pytest.param("lmpc.toml", {"weights.footstep": [1e4, -1.0, 1e4]}, "weights.footstep[1]", "> 0",
                  id="lmpc-negative-footstep-weight"),
     pytest.param("lmpc.toml", {"osqp.max_iter": 10.5}, "osqp.max_iter", "integer", id="lmpc-fractional-iterations"),

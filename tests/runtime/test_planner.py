@@ -160,3 +160,30 @@ def test_the_worker_thread_solves_the_plan_the_tick_would(planner, robot_model):
     finally:
         worker.close()
     assert not worker.submit(problem(planner, robot_model), tag=None)  # closed
+
+
+def test_plan_linearisation_reads_the_previous_plan_with_each_stages_foot(config, robot_model):
+    """linearisation = "plan": stage k about the previous plan at its time, c the foot standing at
+    stage k; before the first plan x_t and the weight, the feet at the nominal steps."""
+    import dataclasses
+
+    foot = config.robot.foot
+    cfg = dataclasses.replace(config.lmpc, linearisation="plan")
+    planner = LmpcPlanner(cfg, robot_model.total_mass, foot.heel_length, foot.toe_length)
+    first = problem(planner, robot_model)  # one step, at stage 5
+    np.testing.assert_array_equal(first.x_lin[:, :12], np.tile(first.x_t[:12], (planner.horizon, 1)))
+    np.testing.assert_array_equal(first.u_lin, np.tile(first.u_t, (planner.horizon, 1)))
+    np.testing.assert_array_equal(first.x_lin[:5, 12:15], np.tile(first.x_t[12:15], (5, 1)))
+    np.testing.assert_array_equal(first.x_lin[5:, 12:15], np.tile(first.nominal_steps[0], (5, 1)))
+    plan = planner.solve(first, now=2.0)
+    assert plan.status.usable, plan.status
+    eta, ts, n = first.eta, first.ts, planner.horizon
+    x_lin, u_lin = planner.plan_linearisation(first.x_t, first.u_t, eta, ts, 2.0 + 0.5 * ts, first.nominal_steps, True)
+    middle = 0.5 * (plan.x[:n] + plan.x[1:])  # half a stage later: between the plan's stages
+    np.testing.assert_allclose(x_lin[:, :12], middle[:, :12], atol=1e-12)
+    np.testing.assert_array_equal(u_lin, plan.u)
+    np.testing.assert_array_equal(x_lin[5:, 12:15], np.tile(plan.step1, (5, 1)))  # the new foot's lever
+    # A touchdown since: the plan's second step is this problem's first.
+    x_lin, _ = planner.plan_linearisation(first.x_t, first.u_t, eta, ts, 2.0, first.nominal_steps, False)
+    np.testing.assert_array_equal(x_lin[:5, 12:15], np.tile(first.x_t[12:15], (5, 1)))
+    np.testing.assert_array_equal(x_lin[5:, 12:15], np.tile(plan.step2, (5, 1)))
