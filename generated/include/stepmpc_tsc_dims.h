@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 2326c9e0ad7380ff8f2a485b8f36c78d5266eca8f1eb692fad495ce6e6e9f0bd. */
+ * Input hash c6fbc490c5c652b146a493fe5471e808886becad72c39347ae73aa568ac5a0b4. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 
