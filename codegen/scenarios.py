@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from stepmpc.model import GRAVITY
-from stepmpc.lmpc_abi import LmpcParameters
+from stepmpc.lmpc_abi import LmpcParameters, foot_per_stage
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ def along_the_reference(problem: LmpcParameters, mass: float, rng: np.random.Gen
     x_lin[:, 0:12] += noise * rng.normal(0.0, [0.01, 0.01, 0.005, 0.02, 0.02, 0.02,
                                                0.05, 0.05, 0.02, 0.1, 0.1, 0.1], (n, 12))
     feet = np.vstack([problem.x_t[12:15], problem.nominal_steps])
-    x_lin[:, 12:15] = feet[np.minimum(np.cumsum(problem.eta), 2).astype(int)]
+    x_lin[:, 12:15] = feet[foot_per_stage(problem.eta)]
     u_lin = (np.array([0.0, 0.0, mass * GRAVITY, 0.0, 0.0, 0.0])
              + noise * rng.normal(0.0, [5, 5, 10, 1, 1, 0.5], (n, 6)))
     return replace(problem, x_lin=x_lin, u_lin=u_lin)

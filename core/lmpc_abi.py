@@ -163,6 +163,13 @@ class LmpcParameters:
         return out
 
 
+def foot_per_stage(eta) -> np.ndarray:
+    """Which foot stands at each stage k = 0..N-1 of the gait schedule `eta` (eq. (8)): 0 the
+    current stance, 1 the first new step, 2 the second; a step's own stage already stands on the
+    new foot (its wrench acts there)."""
+    return np.minimum(np.cumsum(eta), 2).astype(int)
+
+
 def _every_stage(value, name: str, width: int, horizon: int) -> np.ndarray:
     """`value` (a state or a wrench of `width`) repeated for the N stages (a read-only view)."""
     value = np.asarray(value, float)

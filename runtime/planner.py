@@ -38,7 +38,7 @@ import pinocchio as pin
 
 from stepmpc.config.lmpc import LmpcConfig
 from stepmpc.model import GRAVITY
-from stepmpc.lmpc_abi import LmpcParameters, LmpcSolution
+from stepmpc.lmpc_abi import LmpcParameters, LmpcSolution, foot_per_stage
 
 from .lmpc import LmpcSolver
 from .stepping import heading_matrix
@@ -160,7 +160,7 @@ class LmpcPlanner:
             u_lin = self.plan.u[k]
             feet = ((x_t[12:15], self.plan.step1, self.plan.step2) if plan_is_for_stance
                     else (x_t[12:15], self.plan.step2, nominal_steps[1]))
-        x_lin[:, 12:15] = np.asarray(feet)[np.minimum(np.cumsum(eta), 2).astype(int)]
+        x_lin[:, 12:15] = np.asarray(feet)[foot_per_stage(eta)]
         return x_lin, u_lin
 
     def solve(self, params: LmpcParameters, now: float) -> LmpcSolution:

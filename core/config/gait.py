@@ -68,7 +68,8 @@ class GaitConfig:
                                                           doc="a stride further off its command is not integrated"))
     lmpc_period: float = field(metadata=check(gt=0.0, le=0.1, unit="s", doc="LMPC re-plan period"))
     com_height_cap: float = field(metadata=check(
-        ge=0.0, unit="m", doc="the TSC's CoM height reference at most this far above the nominal (inf: the plan's)"))
+        ge=0.0, unit="m", doc="the TSC's CoM height reference at most this far above the nominal "
+            "(a height the legs cannot reach, e.g. 1.0 m: the plan's)"))
     stride_limit: StrideLimit
     adaptive_frequency: AdaptiveFrequency
 

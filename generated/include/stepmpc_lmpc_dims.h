@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash c6fbc490c5c652b146a493fe5471e808886becad72c39347ae73aa568ac5a0b4. */
+ * Input hash f19fb8cc59f3245310d6a5b184b8d8fe727f79b252ca40c0ef0c95343fe8ef8e. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
