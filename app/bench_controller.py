@@ -113,7 +113,7 @@ def _closed_loop(config, scenario: str, seconds: float, strategy: str, lmpc_thre
     velocity = (end.base_position - start_base)[:2] / max(emulator.time, 1e-9)
     report.update({
         "tsc": _stats(counters.tsc_us), "lmpc": _stats(counters.lmpc_solve_us),
-        "qp_failures": counters.qp_failures, "lmpc_failures": counters.lmpc_failures,
+        "qp_failures": counters.qp_failures, "qp_relaxed": counters.qp_relaxed, "lmpc_failures": counters.lmpc_failures,
         "touchdowns": counters.touchdowns, "fall": None if emulator.fall is None else emulator.fall.reason,
         "disarmed_unhealthy": stats.disarmed_unhealthy, "rearms": stats.rearms,
         "mean_velocity_xy": [round(float(v), 3) for v in velocity],

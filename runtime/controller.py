@@ -23,8 +23,10 @@ under the CoM). The torso's reference stays level, as the paper's.
 
 Faults. A packet whose seq is not newer than the last one, or that carries non-finite values or
 wrong sizes, is not used: the previous command is returned and `counters.rejected_packets`
-counts it. A TSC QP that fails or does not converge is counted (`counters.qp_failures`) and the
-previous torques are sent again. An LMPC solve that is not usable is counted
+counts it. A TSC QP that fails or does not converge is solved again without its torque rows
+(`tsc.infeasible_fallback`, "relax_torque_limits"; counted in `counters.qp_relaxed`), the
+torques clipped to the effort limits; one that still fails, or every one with "hold", is counted
+(`counters.qp_failures`) and the previous torques are sent again. An LMPC solve that is not usable is counted
 (`counters.lmpc_failures`) and the previous plan is read further along in time.
 """
 
@@ -152,6 +154,7 @@ class Controller:
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)
         if result.ok:
             self._last_tau = result.tau
+            self.counters.qp_relaxed += result.relaxed
             qd_des = state.v[6:] + result.qdd[6:] * dt
         else:
             self.counters.qp_failures += 1

@@ -10,6 +10,7 @@ class ControllerCounters:
     """What the session summary reports: fault counts and compute samples (microseconds)."""
 
     qp_failures: int = 0  # TSC QPs that failed: previous torques sent again
+    qp_relaxed: int = 0  # TSC QPs solved only without their torque rows (tsc.infeasible_fallback)
     lmpc_failures: int = 0  # LMPC solves not usable: previous plan kept
     rejected_packets: int = 0
     touchdowns: int = 0

@@ -311,7 +311,7 @@ class RuntimeNode:
                 "skipped_packets": self.stats.skipped_packets,
                 "disarmed_unhealthy": self.stats.disarmed_unhealthy, "disarm_reason": self.stats.disarm_reason,
                 "disarm_time": self.stats.disarm_time, "unapplied_commands": self.stats.unapplied_commands,
-                "end": self.stats.end, "qp_failures": counters.qp_failures,
+                "end": self.stats.end, "qp_failures": counters.qp_failures, "qp_relaxed": counters.qp_relaxed,
                 "lmpc_failures": counters.lmpc_failures, "touchdowns": counters.touchdowns,
                 "tsc_solver": self.controller.tsc.last_status.backend,
                 "tsc_implementation": self.config.tsc.implementation,

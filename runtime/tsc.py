@@ -85,6 +85,7 @@ class TscResult:
     ok: bool
     status: str
     iterations: int
+    relaxed: bool = False  # solved only without the torque rows (`infeasible_fallback`), tau clipped
 
 
 def static_wrenches(com: np.ndarray, soles: dict[str, np.ndarray], mass: float) -> dict[str, np.ndarray]:
@@ -300,6 +301,11 @@ class TaskSpaceController:
         p, lin = self._cost(kin, q, v, ref)
         z = self.solver.solve(p, lin, a, lower, upper)
         status = self.solver.status
+        relaxed = not status.ok and self.cfg.infeasible_fallback == "relax_torque_limits"
+        if relaxed:  # the same QP without its torque rows; the torques are clipped below
+            lower[self.rows_torque], upper[self.rows_torque] = -np.inf, np.inf
+            z = self.solver.solve(p, lin, a, lower, upper)
+            status = self.solver.status
         if not status.ok:
             z = np.zeros(self.n)
         qdd = z[: self.nv]
@@ -308,4 +314,4 @@ class TaskSpaceController:
         for side in SIDES:
             tau -= kin["feet"][side]["jac"][:, 6:].T @ wrench[side]
         return TscResult(tau=np.clip(tau, -self.tau_max, self.tau_max), qdd=qdd.copy(), wrench=wrench, ok=status.ok,
-                         status=status.text, iterations=status.iterations)
+                         status=status.text, iterations=status.iterations, relaxed=relaxed and status.ok)

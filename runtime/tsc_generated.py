@@ -33,7 +33,7 @@ from .tsc_solvers import DAQP_EXIT_FLAGS, QpStatus
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 # stepmpc_tsc_status (generated/include/stepmpc_tsc.h)
-SOLVED, INVALID_INPUT = 1, 3
+SOLVED, FAILED, INVALID_INPUT, SOLVED_RELAXED = 1, 2, 3, 4
 BACKEND = "daqp"  # the solver inside the generated TSC, as `QpStatus.backend` names it
 
 
@@ -89,6 +89,8 @@ class GeneratedTsc:
         self._info = np.zeros(5)
         info_ptr = self._info.ctypes.data_as(_DOUBLE_P)
         self._solve = lambda: lib.stepmpc_tsc_solve(ws)
+        self._solve_relaxed = lambda: lib.stepmpc_tsc_solve_relaxed(ws)
+        self._relax = cfg.infeasible_fallback == "relax_torque_limits"
         self._fill = lambda: lib.stepmpc_tsc_fill(ws)
         self._get_info = lambda: lib.stepmpc_tsc_get_info(ws, info_ptr)
         self.last_status = QpStatus.unsolved(BACKEND)
@@ -100,7 +102,8 @@ class GeneratedTsc:
         (N m), clipped to the effort limits. ValueError for a reference without a swing target
         for a foot not in contact, or inputs of wrong shape or not finite."""
         self._load(q, v, ref)
-        self._solve()
+        if self._solve() == FAILED and self._relax:
+            self._solve_relaxed()
         self._get_info()
         info = self._info.tolist()  # Python floats: cheaper to read one by one than numpy scalars
         status, exitflag, iterations = int(info[0]), int(info[1]), int(info[2])
@@ -109,10 +112,11 @@ class GeneratedTsc:
             text = "invalid input: the base quaternion is not of unit norm"
         else:
             text = DAQP_EXIT_FLAGS.get(exitflag, "unknown")
-        self.last_status = QpStatus(BACKEND, exitflag, text, status == SOLVED, iterations)
+        ok = status == SOLVED or status == SOLVED_RELAXED
+        self.last_status = QpStatus(BACKEND, exitflag, text, ok, iterations)
         return TscResult(tau=self._tau.copy(), qdd=self._qdd.copy(),
                          wrench={side: wrench.copy() for side, wrench in self._wrench_of},
-                         ok=status == SOLVED, status=text, iterations=iterations)
+                         ok=ok, status=text, iterations=iterations, relaxed=status == SOLVED_RELAXED)
 
     def qp_data(self, q: np.ndarray, v: np.ndarray, ref: TscReference) -> dict[str, np.ndarray]:
         """The QP the C builds for (q, v, ref), without solving: P (n x n), f (n), A (m x n), l, u

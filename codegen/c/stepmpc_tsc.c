@@ -185,6 +185,45 @@ int stepmpc_tsc_solve(stepmpc_tsc_workspace *ws) {
     return ws->status;
 }
 
+int stepmpc_tsc_solve_relaxed(stepmpc_tsc_workspace *ws) {
+    solver *s = ws->solver;
+    DAQPResult result;
+    double t0 = now_s();
+    int i, flag;
+    if (!s || ws->status != STEPMPC_TSC_FAILED) {
+        ws->status = STEPMPC_TSC_FAILED;
+        return ws->status;
+    }
+    for (i = STEPMPC_TSC_ROWS_TORQUES; i < STEPMPC_TSC_ROWS_TORQUES + STEPMPC_TSC_NROWS_TORQUES; ++i) {
+        ws->l[i] = -STEPMPC_TSC_INFINITY;
+        ws->u[i] = STEPMPC_TSC_INFINITY;
+    }
+    for (i = 0; i < STEPMPC_TSC_NC; ++i) {  /* a fresh active set, as after any failed solve */
+        ws->equality[i] = ws->l[i] == ws->u[i];
+        ws->sense[i] = ws->equality[i] ? EQUALITY_SENSE : 0;
+    }
+    s->problem.sense = ws->sense;
+    memset(ws->z, 0, sizeof ws->z);
+    ws->iterations = 0;
+    flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
+                           &s->work, &s->problem);
+    if (flag < 0) {
+        ws->exitflag = flag;
+    } else {
+        memset(&result, 0, sizeof result);
+        result.x = ws->z;
+        daqp_solve(&result, &s->work);
+        ws->exitflag = result.exitflag;
+        ws->iterations = result.iter;
+    }
+    ws->solve_time_s += now_s() - t0;
+    ws->restart = ws->exitflag <= 0;
+    ws->status = ws->restart ? STEPMPC_TSC_FAILED : STEPMPC_TSC_SOLVED_RELAXED;
+    if (ws->status != STEPMPC_TSC_SOLVED_RELAXED) memset(ws->z, 0, sizeof ws->z);
+    results_from_z(ws);
+    return ws->status;
+}
+
 void stepmpc_tsc_get_info(const stepmpc_tsc_workspace *ws, double *info) {
     info[0] = ws->status;
     info[1] = ws->exitflag;

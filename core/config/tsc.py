@@ -94,6 +94,9 @@ class TscConfig:
     solver: SolverSettings
     implementation: Literal["python", "generated"] = field(
         metadata=check(doc="which code runs the TSC: runtime/tsc.py, or the C of `stepmpc codegen`"))
+    infeasible_fallback: Literal["hold", "relax_torque_limits"] = field(metadata=check(
+        doc="after a failed QP: send the previous torques again (hold), or solve it again without its "
+            "torque rows and send those torques clipped to the effort limits"))
 
     def validate(self) -> None:
         if self.contact.fz_min >= self.contact.fz_max:
@@ -101,9 +104,10 @@ class TscConfig:
                              f"{self.contact.fz_max} N")
 
 
-# The TSC settings the generated C does not embed: which implementation runs, the Python TSC's
-# solver choice and its OSQP settings, and the drivers' damping, which the controller sends.
-RUNTIME_ONLY = ("implementation", "joint_kd", "solver.backend", "solver.osqp")
+# The TSC settings the generated C does not embed: which implementation runs, what follows a failed
+# QP (the binding calls stepmpc_tsc_solve_relaxed), the Python TSC's solver choice and its OSQP
+# settings, and the drivers' damping, which the controller sends.
+RUNTIME_ONLY = ("implementation", "infeasible_fallback", "joint_kd", "solver.backend", "solver.osqp")
 
 
 def generated_settings(cfg: TscConfig) -> dict:

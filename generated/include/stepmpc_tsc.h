@@ -22,7 +22,10 @@
  *     static stepmpc_tsc_workspace ws;
  *     if (stepmpc_tsc_init(&ws) != 0) ...;  // once: allocates DAQP's workspace (out of memory: -1)
  *     memcpy(ws.q, q, sizeof ws.q); memcpy(ws.v, v, sizeof ws.v); memcpy(ws.p, p, sizeof ws.p);
- *     if (stepmpc_tsc_solve(&ws) == STEPMPC_TSC_SOLVED) send(ws.tau);  // else keep the last torques
+ *     int status = stepmpc_tsc_solve(&ws);
+ *     if (status == STEPMPC_TSC_FAILED) status = stepmpc_tsc_solve_relaxed(&ws);  // optional
+ *     if (status == STEPMPC_TSC_SOLVED || status == STEPMPC_TSC_SOLVED_RELAXED) send(ws.tau);
+ *     // else keep the last torques
  *     stepmpc_tsc_free(&ws);                 // at the end
  * Only init allocates (DAQP's workspace, once); a solve allocates nothing and prints nothing.
  * Workspaces are independent of each other (one per controller); one is not thread-safe.
@@ -43,7 +46,9 @@ typedef enum {
     STEPMPC_TSC_FAILED = 2,         /* DAQP did not (infeasible, cycling, iteration limit, data
                                        refused: see exitflag, 0 if ws has no solver: not
                                        initialised); the next solve starts afresh */
-    STEPMPC_TSC_INVALID_INPUT = 3   /* NaN/inf in q, v or p, or q's quaternion not of unit norm */
+    STEPMPC_TSC_INVALID_INPUT = 3,  /* NaN/inf in q, v or p, or q's quaternion not of unit norm */
+    STEPMPC_TSC_SOLVED_RELAXED = 4  /* stepmpc_tsc_solve_relaxed found the optimum without the
+                                       torque rows: use tau (clipped to the effort limits) */
 } stepmpc_tsc_status;
 
 /* Everything one controller needs, allocated by the caller (static or on the heap). */
@@ -98,6 +103,14 @@ int stepmpc_tsc_fill(stepmpc_tsc_workspace *ws);
  * solve and whenever the equality rows change: a foot's contact rows with its contact). Returns
  * and stores the stepmpc_tsc_status; ws->tau, qdd, wrench and z hold the results. */
 int stepmpc_tsc_solve(stepmpc_tsc_workspace *ws);
+
+/* After stepmpc_tsc_solve returned STEPMPC_TSC_FAILED: solve the same QP again with its torque
+ * rows free (the effort limits dropped; every other row kept), from a fresh active set. Where the
+ * limits made the QP infeasible (a stance leg near full extension, whose contact needs torques no
+ * joint has) this gives the motion's torques, which results clip to the limits: a degraded answer
+ * instead of none. Returns and stores STEPMPC_TSC_SOLVED_RELAXED, or STEPMPC_TSC_FAILED (also
+ * when the last solve did not fail). */
+int stepmpc_tsc_solve_relaxed(stepmpc_tsc_workspace *ws);
 
 /* The last solve as doubles, for bindings: info[0] status, [1] DAQP exit flag, [2] iterations,
  * [3] fill time (s), [4] solve time (s). */

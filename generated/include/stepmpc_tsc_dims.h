@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash f19fb8cc59f3245310d6a5b184b8d8fe727f79b252ca40c0ef0c95343fe8ef8e. */
+ * Input hash 30132b99cd75e57f78eb2fab895c0864914c0e3922965e1bfbda93cc89f80b8f. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 

@@ -33,7 +33,7 @@ def test_session_writes_its_outputs(stand_dir):
     summary = json.loads((out / "summary.json").read_text())
     for key in ("scenario", "controller", "seed", "survived", "fall_time", "duration_s", "distance_m",
                 "mean_forward_velocity", "commanded_forward_velocity", "max_tilt_deg", "steps", "lmpc_solve_us",
-                "tsc_us", "deadline_misses", "rejected_packets", "qp_failures", "estimation_error",
+                "tsc_us", "deadline_misses", "rejected_packets", "qp_failures", "qp_relaxed", "estimation_error",
                 "realtime_factor"):
         assert key in summary, key
     assert summary["exit_codes"] == {"sim": 0, "runtime": 0}
@@ -43,7 +43,7 @@ def test_stands_at_nominal_height(stand):
     assert stand["survived"]
     assert stand["duration_s"] == pytest.approx(4.0, abs=0.01)
     assert stand["max_base_height_deviation_m"] < 0.02
-    assert stand["qp_failures"] == 0 and stand["rejected_packets"] == 0
+    assert stand["qp_failures"] == 0 and stand["qp_relaxed"] == 0 and stand["rejected_packets"] == 0
     assert stand["estimation_error"]["tilt_deg"] < 1.0
 
 

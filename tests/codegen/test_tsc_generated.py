@@ -99,11 +99,12 @@ def test_qp_data_equals_the_python_tsc(generated, robot_model, config):
     assert all(value <= QP_TOLERANCE for value in worst.values()), worst
 
 
-def daqp_controllers(robot_model, config) -> tuple[GeneratedTsc, TaskSpaceController]:
-    """A fresh generated TSC and a fresh Python TSC solving with DAQP."""
-    solver = dataclasses.replace(config.tsc.solver, backend="daqp")
-    return (GeneratedTsc(robot_model, config.tsc),
-            TaskSpaceController(robot_model, dataclasses.replace(config.tsc, solver=solver)))
+def daqp_controllers(robot_model, config, fallback: str = "hold") -> tuple[GeneratedTsc, TaskSpaceController]:
+    """A fresh generated TSC and a fresh Python TSC solving with DAQP, `fallback` after a failed
+    QP (tsc.infeasible_fallback; "hold": the QP's own answer)."""
+    cfg = dataclasses.replace(config.tsc, solver=dataclasses.replace(config.tsc.solver, backend="daqp"),
+                              infeasible_fallback=fallback)
+    return GeneratedTsc(robot_model, cfg), TaskSpaceController(robot_model, cfg)
 
 
 def compare_solutions(mine, theirs, tau_max) -> float:
@@ -156,6 +157,32 @@ def test_torques_equal_the_python_tsc_at_random_states(robot_model, config):
     print(f"random: {agreed} of {count} with the same verdict, torques within {worst:.2e} N m where both solved")
     assert agreed >= count // 2
     assert worst <= TAU_TOLERANCE
+
+
+def test_a_failed_qp_solved_again_without_its_torque_rows(robot_model, config):
+    """tsc.infeasible_fallback "relax_torque_limits": random states whose QP DAQP fails in both
+    builds are solved again without the torque rows, by both builds alike (same solution), to a
+    point inside every other row's bounds, the torques clipped to the effort limits."""
+    rng = np.random.default_rng(9)
+    relaxed = 0
+    torque_rows = slice(6, 6 + robot_model.n_joints)
+    for contact in CONTACTS.values():
+        for _ in range(20):
+            q, v, ref = random_case(robot_model, contact, rng)
+            exact = [tsc.solve(q, v, ref) for tsc in daqp_controllers(robot_model, config)]
+            if any(result.ok for result in exact):
+                continue
+            generated, python = daqp_controllers(robot_model, config, "relax_torque_limits")
+            mine, theirs = generated.solve(q, v, ref), python.solve(q, v, ref)
+            assert mine.ok and theirs.ok and mine.relaxed and theirs.relaxed, (mine.status, theirs.status)
+            assert compare_solutions(mine, theirs, python.tau_max) <= TAU_TOLERANCE
+            qp = generated.qp_data(q, v, ref)
+            rows = qp["A"] @ np.concatenate([mine.qdd] + [mine.wrench[side] for side in SIDES])
+            others = np.ones(len(rows), dtype=bool)
+            others[torque_rows] = False
+            assert np.all(rows[others] >= qp["l"][others] - 1e-6) and np.all(rows[others] <= qp["u"][others] + 1e-6)
+            relaxed += 1
+    assert relaxed >= 3  # the draw holds infeasible QPs (the check above would otherwise test nothing)
 
 
 def test_both_generated_solvers_in_one_c_program(tmp_path, vectors, solver, robot_model, config):

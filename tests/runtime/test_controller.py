@@ -67,6 +67,23 @@ def test_a_failed_qp_sends_the_previous_torques_and_is_counted(config, robot_mod
     assert controller.counters.qp_failures == 1
 
 
+def test_a_qp_solved_without_its_torque_rows_is_sent_and_counted(config, robot_model, monkeypatch):
+    controller = Controller(config)
+    controller.step(standing_packet(robot_model, 1), VelocityCommand())
+    solve = controller.tsc.solve
+    answers = []
+
+    def relaxed(q, v, ref):
+        answers.append(dataclasses.replace(solve(q, v, ref), relaxed=True))
+        answers[-1].tau[:] += 1.0
+        return answers[-1]
+
+    monkeypatch.setattr(controller.tsc, "solve", relaxed)
+    command = controller.step(standing_packet(robot_model, 2), VelocityCommand())
+    np.testing.assert_array_equal(command.tau_ff, answers[0].tau)
+    assert controller.counters.qp_relaxed == 1 and controller.counters.qp_failures == 0
+
+
 def test_a_standing_robot_asked_to_walk_shifts_its_weight_first(config, robot_model):
     controller = Controller(config)
     controller.step(standing_packet(robot_model, 1), VelocityCommand())
