@@ -114,4 +114,5 @@ def controller_gave_up(directory: Path) -> dict | None:
             return None
         last = float(data["estimate/hw_time"][-1]) if data["estimate/hw_time"].size else None
     return {"survived": False, "fall_time": last, "end": "controller disarmed (unhealthy); no emulator log",
-            "qp_failures": meta.get("qp_failures"), "lmpc_failures": meta.get("lmpc_failures")}
+            "qp_failures": meta.get("qp_failures"), "qp_relaxed": meta.get("qp_relaxed"),
+            "lmpc_failures": meta.get("lmpc_failures")}

@@ -107,6 +107,7 @@ def session_metrics(session_dir: Path, config) -> dict:
         "max_planned_step_m": None,
         "max_gait_frequency_scale": None,
         "qp_failures": summary.get("qp_failures"),
+        "qp_relaxed": summary.get("qp_relaxed"),
         "lmpc_failures": summary.get("lmpc_failures"),
         "realtime_factor": summary.get("realtime_factor"),
     }
