@@ -13,8 +13,14 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
   kkt_floor_us       one dense LAPACK LU factorisation and solve of the QP's KKT system
                      [[P + sigma I, A'], [A, -I / rho]] (single-threaded), a floor for any method
                      that solves it once with dense linear algebra;
-and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs 1e-9 (m, rad/s, N), and
+  peer_exact_us      proxsuite at eps_abs EXACT_EPS (the accuracy reference below), timed alike, with
+                     vs_peer_exact;
+and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs EXACT_EPS (m, rad/s, N), and
 peer_accuracy_vs_exact the peer's at OSQP's eps_abs.
+These top-level figures are the default solver's (OSQP, `lmpc.solver = "osqp"`); `condensed_daqp`
+holds the same figures (full update, C loop, iterations, statuses, accuracy, the ratios to the
+same peers) for the library's other solver, `lmpc.solver = "condensed_daqp"` (the states condensed
+out, the dense QP solved exactly by DAQP), measured in the same run and the same turns.
 Timing is wall-clock and noisy (shared machine): read the medians and the ratios. The solvers take
 turns, BLOCK problems each (each keeps its own warm start along the sequence), so that a change of
 the machine's load during the run weighs on all of them alike.
@@ -40,6 +46,7 @@ from stepmpc.config import Config
 from stepmpc.stats import median_p99
 
 KKT_SAMPLES = 50
+EXACT_EPS = 1e-9  # proxsuite's eps_abs for the exact plans
 PEER_EPS_FACTORS = (1, 3, 10, 30, 100)  # the peer's eps_abs candidates, in units of OSQP's eps_abs
 # Problems a solver solves in a row before the next takes its turn: long enough that its data stay
 # in cache (solving problem by problem in turn, every solver's first touch of its workspace misses:
@@ -92,12 +99,13 @@ def kkt_floor_us(qp, rho: float, sigma: float) -> float:
     return float(result.stdout)
 
 
-def c_loop(vectors: np.ndarray, build: Path) -> dict:
+def c_loop(vectors: np.ndarray, build: Path, solver: str = "osqp") -> dict:
+    """lmpc_test's timing of `solver` on the problems `vectors` (one line of JSON: median_us, p99_us)."""
     with tempfile.TemporaryDirectory() as tmp:
         params, out = Path(tmp) / "params.bin", Path(tmp) / "solutions.bin"
         vectors.astype("<f8").tofile(params)
-        result = subprocess.run([str(build / "lmpc_test"), str(params), str(out)], capture_output=True, text=True,
-                                check=True)
+        result = subprocess.run([str(build / "lmpc_test"), str(params), str(out), solver], capture_output=True,
+                                text=True, check=True)
     return json.loads(result.stdout)
 
 
@@ -111,33 +119,55 @@ def run(config: Config, problems: int) -> dict:
                                 (foot.heel_length, foot.toe_length))
     vectors = np.array([p.pack(cfg.horizon) for p in sequence])
 
-    solver = LmpcSolver(shared_library("native"))
+    library = shared_library("native")
+    solver = LmpcSolver(library)
+    condensed = LmpcSolver(library, solver="condensed_daqp")
     reference = PythonLmpc(config)
     qps = [reference.qp_data(v) for v in vectors]
     n_variables = reference.functions.n_variables
     peers = {factor * cfg.osqp.eps_abs: ProxsuiteSolver(n_variables, eps_abs=factor * cfg.osqp.eps_abs)
              for factor in PEER_EPS_FACTORS}
-    for peer in peers.values():
+    exact = ProxsuiteSolver(n_variables, eps_abs=EXACT_EPS)
+    for peer in [*peers.values(), exact]:
         peer.solve(qps[0])  # set up (and the first warm start), untimed
     splits = [peers[cfg.osqp.eps_abs].split(qp) for qp in qps]  # the same split for every eps
-    runs = _interleaved({"c": (solver.solve, 0), "python": (reference.solve, 1),
-                         **{eps: (peer.solve_split, 2) for eps, peer in peers.items()}},
+    runs = _interleaved({"c": (solver.solve, 0), "condensed": (condensed.solve, 0), "python": (reference.solve, 1),
+                         "exact": (exact.solve_split, 2), **{eps: (peer.solve_split, 2) for eps, peer in peers.items()}},
                         list(zip(sequence, vectors, splits)))
-    c_times, c_solutions = runs["c"]
-    loop = c_loop(vectors, ensure_built("native"))
+    build = ensure_built("native")
     floor = kkt_floor_us(qps[len(qps) // 2], cfg.osqp.rho, cfg.osqp.sigma)
-    exact = ProxsuiteSolver(n_variables, eps_abs=1e-9)
     z_scale = reference.functions.z_scale
-    exact_plans = [z_scale * exact.solve(qp) for qp in qps]
-    accuracy = _accuracy([_plan(s) for s in c_solutions], exact_plans, cfg.horizon)
+    exact_plans = [z_scale * z for z in runs["exact"][1]]
     peer_accuracies = {eps: _accuracy([z_scale * z for z in runs[eps][1]], exact_plans, cfg.horizon) for eps in peers}
-    matched = matched_eps(accuracy, peer_accuracies)
+    peer_us = {eps: float(np.median(runs[eps][0])) for eps in peers}
+    exact_us = float(np.median(runs["exact"][0]))
 
-    c_stats = median_p99(c_times, digits=2)
-    peer_stats = median_p99(runs[cfg.osqp.eps_abs][0], digits=2)
+    def figures(name: str, solver_name: str) -> dict:
+        """The figures of one generated solver (`runs[name]`, lmpc_test's `solver_name`)."""
+        times, solutions = runs[name]
+        stats = median_p99(times, digits=2)
+        loop = c_loop(vectors, build, solver_name)
+        accuracy = _accuracy([_plan(s) for s in solutions], exact_plans, cfg.horizon)
+        matched = matched_eps(accuracy, peer_accuracies)
+        statuses = [s.status.name for s in solutions]
+        return {
+            "c_full_update_us": stats,
+            "c_loop_us": {"median": round(loop["median_us"], 2), "p99": round(loop["p99_us"], 2)},
+            "iterations": median_p99([s.iterations for s in solutions]),
+            "status_counts": {status: statuses.count(status) for status in sorted(set(statuses))},
+            "vs_peer": round(stats["median"] / peer_us[cfg.osqp.eps_abs], 3),
+            "vs_peer_exact": round(stats["median"] / exact_us, 3),
+            "accuracy_vs_exact": accuracy,
+            "peer_matched_accuracy": None if matched is None else {
+                "eps_abs": float(f"{matched:.3g}"), "us": median_p99(runs[matched][0], digits=2),
+                "accuracy_vs_exact": peer_accuracies[matched]},
+            "vs_peer_matched_accuracy": None if matched is None else round(stats["median"] / peer_us[matched], 3),
+        }
+
+    osqp = figures("c", "osqp")
     py_stats = median_p99(runs["python"][0], digits=2)
-    iterations = [s.iterations for s in c_solutions]
-    statuses = [s.status.name for s in c_solutions]
+    c_median = osqp["c_full_update_us"]["median"]
+    condensed_figures = figures("condensed", "condensed_daqp")
     return {
         "horizon": cfg.horizon,
         "n_variables": solver.n_variables,
@@ -145,25 +175,21 @@ def run(config: Config, problems: int) -> dict:
         "nnz_P": solver.nnz_p,
         "nnz_A": solver.nnz_a,
         "problems": problems,
-        "c_full_update_us": c_stats,
-        "c_loop_us": {"median": round(loop["median_us"], 2), "p99": round(loop["p99_us"], 2)},
+        **{key: osqp[key] for key in ("c_full_update_us", "c_loop_us")},
         "python_path_us": py_stats,
-        "speedup_median": round(py_stats["median"] / c_stats["median"], 2),
-        "iterations": median_p99(iterations),
-        "status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
+        "speedup_median": round(py_stats["median"] / c_median, 2),
+        **{key: osqp[key] for key in ("iterations", "status_counts")},
         "peer_solver": "proxsuite.proxqp.sparse (warm start, eps_abs as OSQP's, eps_rel 0)",
-        "peer_solver_us": peer_stats,
+        "peer_solver_us": median_p99(runs[cfg.osqp.eps_abs][0], digits=2),
+        "peer_exact_us": {"eps_abs": EXACT_EPS, **median_p99(runs["exact"][0], digits=2)},
         "kkt_floor_us": {"median": round(floor, 2)},
-        "vs_peer": round(c_stats["median"] / peer_stats["median"], 3),
-        "vs_floor": round(c_stats["median"] / floor, 3),
-        "accuracy_vs_exact": accuracy,
+        **{key: osqp[key] for key in ("vs_peer", "vs_peer_exact")},
+        "vs_floor": round(c_median / floor, 3),
+        "accuracy_vs_exact": osqp["accuracy_vs_exact"],
         "peer_accuracy_vs_exact": peer_accuracies[cfg.osqp.eps_abs],
-        "peer_matched_accuracy": None if matched is None else {
-            "eps_abs": float(f"{matched:.3g}"), "us": median_p99(runs[matched][0], digits=2),
-            "accuracy_vs_exact": peer_accuracies[matched]},
-        "vs_peer_matched_accuracy": None if matched is None else round(
-            c_stats["median"] / float(np.median(runs[matched][0])), 3),
+        **{key: osqp[key] for key in ("peer_matched_accuracy", "vs_peer_matched_accuracy")},
         "osqp_settings": pipeline.osqp_settings(cfg),
+        "condensed_daqp": condensed_figures,
     }
 
 

@@ -36,12 +36,15 @@ from .c_header import define_array, offset_defines
 
 C_TEMPLATES = Path(__file__).resolve().parent / "c"
 PREFIX = "stepmpc_lmpc"
+# The condensed LMPC solver's hand-written C (copied into generated/src as they are).
+CONDENSED_C_SOURCES = ("lmpc_condense.h", "lmpc_condense.c", "stepmpc_lmpc_condensed.h", "stepmpc_lmpc_condensed.c")
 # Every source whose content shapes the output; editing one makes generated/ stale. Named by
 # their checkout paths (the manifest's keys), read where this installation holds them. The TSC's
 # are tsc_codegen's (its vendored DAQP files are among its input_parts).
 SOURCES = [
     "codegen/formulation.py", "codegen/scaling.py", "codegen/pipeline.py", "codegen/c_header.py", "core/lmpc_abi.py",
     "codegen/c/stepmpc_lmpc.h", "codegen/c/stepmpc_lmpc.c", "codegen/c/lmpc_test.c", "codegen/c/problem_file.h",
+    *(f"codegen/c/{name}" for name in CONDENSED_C_SOURCES),
     "codegen/c/CMakeLists.txt", "codegen/c/toolchain-aarch64.cmake", *tsc_codegen.SOURCES,
 ]
 # OSQP's emitted files we keep (its Makefile, setup.py, Python bindings and demo are dropped).
@@ -251,7 +254,8 @@ def emit_c(fn, tsc_fn, config: Config, body, model: RobotModel, record: dict, ta
     _emit_osqp(fn, config, body, target / "osqp")
     shutil.copy(C_TEMPLATES / "stepmpc_lmpc.h", target / "include")
     (target / "include" / "stepmpc_lmpc_dims.h").write_text(_dims_header(fn, cfg.horizon, cfg.osqp.rho, record))
-    for name in ("stepmpc_lmpc.c", "lmpc_test.c", "problem_file.h"):  # tsc_test.c includes problem_file.h too
+    # tsc_test.c includes problem_file.h too
+    for name in ("stepmpc_lmpc.c", "lmpc_test.c", "problem_file.h", *CONDENSED_C_SOURCES):
         shutil.copy(C_TEMPLATES / name, target / "src")
     tsc_codegen.emit(tsc_fn, config, model, record, target)
     for name in ("CMakeLists.txt", "toolchain-aarch64.cmake"):

@@ -3,7 +3,9 @@
 # aarch64:  add -DCMAKE_TOOLCHAIN_FILE=generated/toolchain-aarch64.cmake
 # Targets: stepmpc_lmpc_static (libstepmpc_lmpc.a), stepmpc_lmpc (libstepmpc_lmpc.so), lmpc_test;
 # stepmpc_tsc_static (libstepmpc_tsc.a), stepmpc_tsc (libstepmpc_tsc.so), tsc_test; solvers_test
-# (both libraries in one program).
+# (both libraries in one program); DAQP, which both solvers use (the TSC's QP, the LMPC's condensed
+# one), is a library of its own, stepmpc_daqp (.so) and stepmpc_daqp_static (.a), so that a process
+# or program that links both has one copy of it (the shared libraries find it beside them, $ORIGIN).
 cmake_minimum_required(VERSION 3.13)
 project(stepmpc C)
 
@@ -15,7 +17,23 @@ endif()
 set(CMAKE_C_FLAGS_RELEASE "-O3 -DNDEBUG")
 set(STEPMPC_FLAGS -ffp-contract=off -fno-math-errno)
 
-# --- the LMPC: CasADi QP data and SRB model, OSQP's embedded solver ---
+# --- DAQP (vendored, daqp/README.md): the TSC's solver and the LMPC's condensed one ---
+# DAQP's sources build warning-free as they are: no exemption.
+file(GLOB DAQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/daqp/src/*.c)
+add_library(stepmpc_daqp_objects OBJECT ${DAQP_SOURCES})
+target_include_directories(stepmpc_daqp_objects PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/daqp/include)
+target_compile_options(stepmpc_daqp_objects PRIVATE ${STEPMPC_FLAGS})
+set_target_properties(stepmpc_daqp_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+add_library(stepmpc_daqp_static STATIC $<TARGET_OBJECTS:stepmpc_daqp_objects>)
+set_target_properties(stepmpc_daqp_static PROPERTIES OUTPUT_NAME stepmpc_daqp)
+target_link_libraries(stepmpc_daqp_static PUBLIC m)
+add_library(stepmpc_daqp SHARED $<TARGET_OBJECTS:stepmpc_daqp_objects>)
+target_link_libraries(stepmpc_daqp PUBLIC m)
+# The solvers' shared libraries load libstepmpc_daqp.so from their own directory (the build dir,
+# or the install's lib/), wherever that is.
+set(STEPMPC_RPATH BUILD_WITH_INSTALL_RPATH ON INSTALL_RPATH "\$ORIGIN")
+
+# --- the LMPC: CasADi QP data and SRB model, OSQP's embedded solver, the condensed DAQP solver ---
 file(GLOB OSQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/osqp/src/*.c)
 set(CASADI_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_casadi.c)
 set(OSQP_WORKSPACE_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/osqp/stepmpc_lmpc_osqp_workspace.c)
@@ -50,29 +68,38 @@ target_include_directories(stepmpc_lmpc_objects PRIVATE ${INCLUDES})
 target_compile_options(stepmpc_lmpc_objects PRIVATE ${STEPMPC_FLAGS} -funroll-loops)
 set_target_properties(stepmpc_lmpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-add_library(stepmpc_lmpc_static STATIC $<TARGET_OBJECTS:stepmpc_lmpc_objects>)
+# The condensed solver and its condensing: DAQP's headers, not OSQP's (both have a types.h).
+add_library(stepmpc_lmpc_condensed_objects OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_lmpc_condensed.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/lmpc_condense.c)
+target_include_directories(stepmpc_lmpc_condensed_objects PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/daqp/include)
+# -funroll-loops: the condensing and the LDP are short row-contiguous multiply-adds (vectorised),
+# whose loop overhead unrolling halves.
+target_compile_options(stepmpc_lmpc_condensed_objects PRIVATE ${STEPMPC_FLAGS} -funroll-loops)
+set_target_properties(stepmpc_lmpc_condensed_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(stepmpc_lmpc_static STATIC $<TARGET_OBJECTS:stepmpc_lmpc_objects>
+  $<TARGET_OBJECTS:stepmpc_lmpc_condensed_objects>)
 set_target_properties(stepmpc_lmpc_static PROPERTIES OUTPUT_NAME stepmpc_lmpc)
 target_include_directories(stepmpc_lmpc_static PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(stepmpc_lmpc_static PUBLIC m)
+target_link_libraries(stepmpc_lmpc_static PUBLIC stepmpc_daqp_static m)
 
-add_library(stepmpc_lmpc SHARED $<TARGET_OBJECTS:stepmpc_lmpc_objects>)
+add_library(stepmpc_lmpc SHARED $<TARGET_OBJECTS:stepmpc_lmpc_objects> $<TARGET_OBJECTS:stepmpc_lmpc_condensed_objects>)
 target_include_directories(stepmpc_lmpc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(stepmpc_lmpc PUBLIC m)
+target_link_libraries(stepmpc_lmpc PUBLIC stepmpc_daqp m)
+set_target_properties(stepmpc_lmpc PROPERTIES ${STEPMPC_RPATH})
 
 add_executable(lmpc_test ${CMAKE_CURRENT_SOURCE_DIR}/src/lmpc_test.c)
 target_compile_options(lmpc_test PRIVATE ${STEPMPC_FLAGS})
 target_link_libraries(lmpc_test PRIVATE stepmpc_lmpc_static)
 
-# --- the TSC: CasADi QP data (full-body terms and tasks), DAQP (vendored, daqp/README.md) ---
-# DAQP's sources build warning-free as they are: no exemption. The TSC's CasADi code gets the
-# LMPC's (the uniform signature).
-file(GLOB DAQP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/daqp/src/*.c)
+# --- the TSC: CasADi QP data (full-body terms and tasks), DAQP ---
+# The TSC's CasADi code gets the LMPC's exemption (the uniform signature).
 set(TSC_CASADI_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_tsc_casadi.c)
 set_source_files_properties(${TSC_CASADI_SOURCE} PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter")
 
 # Its own include directories: DAQP's headers have generic names (types.h, utils.h, ...).
-add_library(stepmpc_tsc_objects OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_tsc.c ${TSC_CASADI_SOURCE}
-  ${DAQP_SOURCES})
+add_library(stepmpc_tsc_objects OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_tsc.c ${TSC_CASADI_SOURCE})
 target_include_directories(stepmpc_tsc_objects PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/daqp/include)
 target_compile_options(stepmpc_tsc_objects PRIVATE ${STEPMPC_FLAGS})
@@ -81,11 +108,12 @@ set_target_properties(stepmpc_tsc_objects PROPERTIES POSITION_INDEPENDENT_CODE O
 add_library(stepmpc_tsc_static STATIC $<TARGET_OBJECTS:stepmpc_tsc_objects>)
 set_target_properties(stepmpc_tsc_static PROPERTIES OUTPUT_NAME stepmpc_tsc)
 target_include_directories(stepmpc_tsc_static PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(stepmpc_tsc_static PUBLIC m)
+target_link_libraries(stepmpc_tsc_static PUBLIC stepmpc_daqp_static m)
 
 add_library(stepmpc_tsc SHARED $<TARGET_OBJECTS:stepmpc_tsc_objects>)
 target_include_directories(stepmpc_tsc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(stepmpc_tsc PUBLIC m)
+target_link_libraries(stepmpc_tsc PUBLIC stepmpc_daqp m)
+set_target_properties(stepmpc_tsc PROPERTIES ${STEPMPC_RPATH})
 
 add_executable(tsc_test ${CMAKE_CURRENT_SOURCE_DIR}/src/tsc_test.c)
 target_compile_options(tsc_test PRIVATE ${STEPMPC_FLAGS})
@@ -95,6 +123,7 @@ add_executable(solvers_test ${CMAKE_CURRENT_SOURCE_DIR}/src/solvers_test.c)
 target_compile_options(solvers_test PRIVATE ${STEPMPC_FLAGS})
 target_link_libraries(solvers_test PRIVATE stepmpc_lmpc_static stepmpc_tsc_static)
 
-install(TARGETS stepmpc_lmpc stepmpc_lmpc_static lmpc_test stepmpc_tsc stepmpc_tsc_static tsc_test solvers_test)
+install(TARGETS stepmpc_lmpc stepmpc_lmpc_static lmpc_test stepmpc_tsc stepmpc_tsc_static tsc_test solvers_test
+  stepmpc_daqp stepmpc_daqp_static)
 install(FILES include/stepmpc_lmpc.h include/stepmpc_lmpc_dims.h include/stepmpc_tsc.h include/stepmpc_tsc_dims.h
   DESTINATION include)

@@ -6,8 +6,10 @@
 Buffers are bound once: `solve` packs the parameters straight into the C workspace, makes one
 foreign call to fill and solve, and copies the solution out of pre-bound arrays. Bad parameters
 (wrong shape, NaN, eta not 0/1 or with more than two steps, ...) raise ValueError naming the
-parameter before anything reaches C. The OSQP workspace inside the library is one static object:
-all LmpcSolver instances on the same library share its warm start.
+parameter before anything reaches C. The library has two solvers of the same QP (`solver`: "osqp",
+ADMM on the sparse QP; "condensed_daqp", the states condensed out and the dense QP solved exactly
+by DAQP; stepmpc_lmpc.h); each is one static object in the library: all LmpcSolver instances on the
+same library and solver share its warm start.
 
 Units SI; world frame x forward, y left, z up. State x = [p_c (CoM, m), Theta (roll, pitch, yaw,
 rad), p_c_dot (m/s), Theta_dot (rad/s), c (current stance foot sole point, m)]; input u = [F (N),
@@ -27,6 +29,7 @@ from stepmpc.lmpc_library import SolverLibrary, current_library
 
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+SOLVERS = {"osqp": 0, "condensed_daqp": 1}  # stepmpc_lmpc_solver of stepmpc_lmpc.h
 
 
 class LmpcSolver:
@@ -34,7 +37,10 @@ class LmpcSolver:
     the current generated tree (`stepmpc.lmpc_library.current_library`: `stepmpc build` builds
     it; LibraryNotBuilt says so when it is missing or stale)."""
 
-    def __init__(self, library_path: Path | None = None):
+    def __init__(self, library_path: Path | None = None, solver: str = "osqp"):
+        if solver not in SOLVERS:
+            raise ValueError(f"LMPC solver {solver!r}: expected one of {', '.join(SOLVERS)}")
+        self.solver = solver
         self.library_path = Path(library_path) if library_path is not None else current_library()
         solver = SolverLibrary(self.library_path, "stepmpc_lmpc", "LMPC")
         lib = solver.lib
@@ -60,7 +66,10 @@ class LmpcSolver:
         self._u = np.zeros((n, N_INPUT))
         self._steps = np.zeros((4, 3))
         ptr = lambda a: a.ctypes.data_as(_DOUBLE_P)  # noqa: E731
-        lib.stepmpc_lmpc_init(ws)
+        which = SOLVERS[self.solver]
+        self._init = lambda: lib.stepmpc_lmpc_init_solver(ws, which)
+        if self._init() != 0:
+            raise RuntimeError(f"{self.library_path}: the {self.solver} solver could not be set up (out of memory)")
         self._solve = lambda: lib.stepmpc_lmpc_solve(ws)
         self._fill = lambda: lib.stepmpc_lmpc_fill(ws)
         info_ptr, x_ptr, u_ptr = ptr(self._info), ptr(self._x), ptr(self._u)
@@ -71,7 +80,7 @@ class LmpcSolver:
 
     def reset(self) -> None:
         """Forget the warm start (cold-start the next solve)."""
-        self._lib.stepmpc_lmpc_init(self._ws_ptr)
+        self._init()
 
     def solve(self, params: LmpcParameters, cold_start: bool = False) -> LmpcSolution:
         """Fill and solve the QP for `params` (after forgetting the warm start if `cold_start`);

@@ -99,7 +99,7 @@ class LmpcPlanner:
         self.mass = mass
         self.heel_length = heel_length
         self.toe_length = toe_length
-        self.solver = LmpcSolver(library_path)
+        self.solver = LmpcSolver(library_path, solver=cfg.solver)
         self.horizon = self.solver.horizon
         self.plan: LmpcSolution | None = None
         self.plan_time = 0.0

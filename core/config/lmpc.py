@@ -15,7 +15,7 @@ from .loader import check
 
 N_STATE = 15  # x = [p_c, Theta, p_c_dot, Theta_dot, c], Ding et al. 2022, eq. (3)
 N_INPUT = 6   # u = [F, m]
-RUNTIME_FIELDS = ("linearisation",)  # read by the runtime, not by codegen (not in the codegen input hash)
+RUNTIME_FIELDS = ("linearisation", "solver")  # read by the runtime, not by codegen (not in the codegen input hash)
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,10 @@ class LmpcConfig:
     linearisation: Literal["current", "plan"] = field(metadata=check(
         doc="stage linearisation point of eqs. (5)-(7): the current state and wrench at every stage "
             "(the paper), or the previous plan at each stage's time with its stance foot (runtime/planner.py)"))
+
+    solver: Literal["osqp", "condensed_daqp"] = field(metadata=check(
+        doc="the generated LMPC's QP solver: OSQP on the sparse QP (ADMM, to eps_abs/eps_rel), or the "
+            "states condensed out and the dense QP solved exactly by DAQP (generated/src/lmpc_condense.h)"))
 
     def validate(self) -> None:
         if self.n_leg_extension >= self.horizon:

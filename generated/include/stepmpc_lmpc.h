@@ -14,6 +14,16 @@
  *     if (status == STEPMPC_LMPC_SOLVED) stepmpc_lmpc_get_solution(&ws, x, u, step1, step2, NULL, NULL);
  * Nothing prints and nothing allocates. The OSQP workspace is one static object in the library
  * (OSQP's embedded code generation has no other form): one solver per process, not thread-safe.
+ *
+ * Two solvers of the same QP, chosen at init (stepmpc_lmpc_init_solver; the solution's layout and
+ * units are the same):
+ *   STEPMPC_LMPC_SOLVER_OSQP            OSQP's ADMM on the sparse QP (the default, stepmpc_lmpc_init);
+ *   STEPMPC_LMPC_SOLVER_CONDENSED_DAQP  the states eliminated with the dynamics rows (lmpc_condense.h),
+ *                                       the dense QP in the inputs and steps solved exactly by DAQP
+ *                                       (dual active set), warm-started from the last active set.
+ *                                       Its first init in a process allocates DAQP's workspace (once,
+ *                                       kept for the process); solves allocate nothing. Also one static
+ *                                       solver per process.
  */
 #ifndef STEPMPC_LMPC_H
 #define STEPMPC_LMPC_H
@@ -36,6 +46,12 @@ typedef enum {
     STEPMPC_LMPC_SOLVER_ERROR = 7         /* OSQP refused the data (e.g. non-convex) */
 } stepmpc_lmpc_status;
 
+/* Which solver stepmpc_lmpc_solve runs (see the top of this file). */
+typedef enum {
+    STEPMPC_LMPC_SOLVER_OSQP = 0,
+    STEPMPC_LMPC_SOLVER_CONDENSED_DAQP = 1
+} stepmpc_lmpc_solver;
+
 /* Everything one solve needs, allocated by the caller (static or on the stack): no globals here. */
 typedef struct {
     double p[STEPMPC_LMPC_NP];                 /* parameters, layout in stepmpc_lmpc_dims.h */
@@ -50,16 +66,22 @@ typedef struct {
     double *casadi_res[STEPMPC_LMPC_CASADI_SZ_RES];
     long long casadi_iw[STEPMPC_LMPC_CASADI_SZ_IW + 1];
     double casadi_w[STEPMPC_LMPC_CASADI_SZ_W + 1];
+    int solver;                                /* stepmpc_lmpc_solver, set by init */
     int status;                                /* stepmpc_lmpc_status of the last solve */
-    int iterations;                            /* ADMM iterations of the last solve */
+    int iterations;                            /* ADMM iterations (OSQP) or active-set changes (DAQP) */
     double objective;                          /* physical objective (QP's / STEPMPC_LMPC_COST_SCALE) */
-    double primal_residual, dual_residual;     /* OSQP's residual norms */
+    double primal_residual, dual_residual;     /* OSQP's residual norms (DAQP: the largest violation
+                                                  of l <= Az <= u, and 0) */
     double fill_time_s;                        /* time to compute and load the QP data, s */
-    double solve_time_s;                       /* time in osqp_solve, s */
+    double solve_time_s;                       /* time in osqp_solve (DAQP: condensing and solve), s */
 } stepmpc_lmpc_workspace;
 
-/* Initialise ws and cold-start the solver (iterates zero, rho back to its configured value). Returns 0. */
+/* Initialise ws for OSQP and cold-start it (iterates zero, rho back to its configured value). Returns 0. */
 int stepmpc_lmpc_init(stepmpc_lmpc_workspace *ws);
+
+/* Initialise ws for `solver` (a stepmpc_lmpc_solver) and cold-start that solver. Returns 0, or -1
+ * (unknown solver; out of memory setting up DAQP): ws is then unusable (its solves fail). */
+int stepmpc_lmpc_init_solver(stepmpc_lmpc_workspace *ws, int solver);
 
 /* Compute the QP data (P_x, q, A_x, l, u) from ws->p without solving. Returns 0, or
  * STEPMPC_LMPC_INVALID_PARAMETERS (nothing computed). */

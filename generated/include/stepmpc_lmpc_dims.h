@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash f19fb8cc59f3245310d6a5b184b8d8fe727f79b252ca40c0ef0c95343fe8ef8e. */
+ * Input hash ba4ba2c204fda5f9a6203c3256d700cfa9d653018a6b9fc1db11d7ad4dd1a646. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 

@@ -10,6 +10,7 @@
 
 #include "osqp.h"
 #include "stepmpc_lmpc_casadi.h"
+#include "stepmpc_lmpc_condensed.h"
 #include "stepmpc_lmpc_osqp_workspace.h"
 
 #define SOLVER (&stepmpc_lmpc_osqp_solver)
@@ -23,13 +24,26 @@ static double now_s(void) {
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-int stepmpc_lmpc_init(stepmpc_lmpc_workspace *ws) {
+int stepmpc_lmpc_init(stepmpc_lmpc_workspace *ws) { return stepmpc_lmpc_init_solver(ws, STEPMPC_LMPC_SOLVER_OSQP); }
+
+int stepmpc_lmpc_init_solver(stepmpc_lmpc_workspace *ws, int solver) {
     memset(ws, 0, sizeof *ws);
     ws->status = STEPMPC_LMPC_UNSOLVED;
-    osqp_cold_start(SOLVER);
-    /* Adaptive rho changes rho during solves; start every run from the configured one. */
-    osqp_update_rho(SOLVER, STEPMPC_LMPC_RHO);
-    return 0;
+    ws->solver = solver;
+    switch (solver) {
+    case STEPMPC_LMPC_SOLVER_OSQP:
+        osqp_cold_start(SOLVER);
+        /* Adaptive rho changes rho during solves; start every run from the configured one. */
+        osqp_update_rho(SOLVER, STEPMPC_LMPC_RHO);
+        return 0;
+    case STEPMPC_LMPC_SOLVER_CONDENSED_DAQP:
+        if (stepmpc_lmpc_condensed_init() == 0) return 0;
+        break;
+    default:
+        break;
+    }
+    ws->solver = -1;  /* every solve fails with STEPMPC_LMPC_SOLVER_ERROR */
+    return -1;
 }
 
 /* Finite everywhere; eta 0/1 with at most two steps (eq. (8)); Ts > 0; a usable plane normal
@@ -75,14 +89,31 @@ static int map_status(OSQPInt status) {
     }
 }
 
+/* The condensed solve of data already filled (t0: when the fill began). */
+static int solve_condensed(stepmpc_lmpc_workspace *ws, double t0) {
+    double t1 = now_s();
+    ws->fill_time_s = t1 - t0;
+    ws->status = stepmpc_lmpc_condensed_solve(ws);
+    ws->solve_time_s = now_s() - t1;
+    if (ws->status == STEPMPC_LMPC_SOLVED || ws->status == STEPMPC_LMPC_SOLVED_INACCURATE)
+        memcpy(ws->x_t, ws->p + STEPMPC_LMPC_P_X_T, sizeof ws->x_t);
+    return ws->status;
+}
+
 int stepmpc_lmpc_solve(stepmpc_lmpc_workspace *ws) {
     double t0 = now_s(), t1;
     OSQPInt err;
+    if (ws->solver != STEPMPC_LMPC_SOLVER_OSQP && ws->solver != STEPMPC_LMPC_SOLVER_CONDENSED_DAQP) {
+        ws->status = STEPMPC_LMPC_SOLVER_ERROR;
+        ws->iterations = 0;
+        return ws->status;
+    }
     if (stepmpc_lmpc_fill(ws) != 0) {
         ws->status = STEPMPC_LMPC_INVALID_PARAMETERS;
         ws->iterations = 0;
         return ws->status;
     }
+    if (ws->solver == STEPMPC_LMPC_SOLVER_CONDENSED_DAQP) return solve_condensed(ws, t0);
     /* P is constant (codegen-time weights) but refreshed with A, so that one refactorisation
      * covers both; the numeric LDL' refactorisation is the dominant fixed cost of a solve. */
     err = osqp_update_data_mat(SOLVER, ws->P_x, OSQP_NULL, STEPMPC_LMPC_NNZ_P, ws->A_x, OSQP_NULL,
