@@ -25,14 +25,15 @@ def cross(tmp_path_factory):
     return build("aarch64", build_root=tmp_path_factory.mktemp("aarch64"))
 
 
-def test_aarch64_lmpc_matches_native(tmp_path, cross, vectors, solver):
+@pytest.mark.parametrize("lmpc_solver", ["osqp", "condensed_daqp"])
+def test_aarch64_lmpc_matches_native(tmp_path, cross, vectors, solver, lmpc_solver):
     native = ensure_built("native")
     params = tmp_path / "params.bin"
     vectors[:30].astype("<f8").tofile(params)
-    subprocess.run([str(native / "lmpc_test"), str(params), str(tmp_path / "native.bin")], check=True,
+    subprocess.run([str(native / "lmpc_test"), str(params), str(tmp_path / "native.bin"), lmpc_solver], check=True,
                    capture_output=True)
-    subprocess.run([*QEMU, str(cross / "lmpc_test"), str(params), str(tmp_path / "aarch64.bin")], check=True,
-                   capture_output=True)
+    subprocess.run([*QEMU, str(cross / "lmpc_test"), str(params), str(tmp_path / "aarch64.bin"), lmpc_solver],
+                   check=True, capture_output=True)
     a = np.fromfile(tmp_path / "native.bin")
     b = np.fromfile(tmp_path / "aarch64.bin")
     assert a.size == 30 * (2 + solver.n_variables)
