@@ -9,6 +9,9 @@ checkout's generated/ and build/, or for an installed package the user's.
     BUILD_ROOT/lmpc-TARGET/libstepmpc_lmpc-HASH.so  a content-addressed copy of each library (and
     BUILD_ROOT/lmpc-TARGET/libstepmpc_tsc-HASH.so   of the TSC's): a process that already loaded an
         older build of the same path would otherwise get the old code back from dlopen
+    BUILD_ROOT/lmpc-TARGET/libstepmpc_daqp.so     DAQP, which both load from their own directory
+        ($ORIGIN): one copy in a process that loads both (not content-addressed: it is the vendored
+        DAQP, which changes only with its version)
 """
 
 from __future__ import annotations

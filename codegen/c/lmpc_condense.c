@@ -50,21 +50,24 @@ static double dot(int n, const double *x, const double *y) {
     return sum;
 }
 
-/* Upper triangle of H += p (t_r' t_c + t_c' t_r) (rows r and c of T; r = c counts once: p t_r' t_r):
- * entry (i, j >= i) gets p (t_ri t_cj + t_ci t_rj). */
+/* Upper triangle of H += p a'b for rows a and b of T (entry (i, j >= i) gets p a_i b_j), over
+ * their ranges of nonzeros [a_first, a_end) and [b_first, b_end). */
+static void add_outer(double *H, int nw, double p, const double *a, int a_first, int a_end, const double *b, int b_first,
+                      int b_end) {
+    int i;
+    for (i = a_first; i < a_end; ++i) {
+        const int from = i > b_first ? i : b_first;
+        if (a[i] == 0.0 || from >= b_end) continue;
+        axpy(b_end - from, p * a[i], b + from, H + (size_t)i * (size_t)nw + (size_t)from);
+    }
+}
+
+/* Upper triangle of H += p (t_r' t_c + t_c' t_r) (rows r and c of T), or p t_r' t_r if r = c
+ * (P_xx's entry (r, c) stands for (c, r) too). */
 static void add_rows_product(const lmpc_condensed_qp *qp, int nw, int r, int c, double p) {
     const double *tr = qp->T + (size_t)r * (size_t)nw, *tc = qp->T + (size_t)c * (size_t)nw;
-    int i, pass;
-    for (pass = 0; pass < (r == c ? 1 : 2); ++pass) {
-        const double *left = pass ? tc : tr, *right = pass ? tr : tc;
-        const int first = pass ? qp->t_first[c] : qp->t_first[r], end = pass ? qp->t_end[r] : qp->t_end[c];
-        const int left_end = pass ? qp->t_end[c] : qp->t_end[r];
-        for (i = first; i < left_end; ++i) {
-            const int from = i > (pass ? qp->t_first[r] : qp->t_first[c]) ? i : (pass ? qp->t_first[r] : qp->t_first[c]);
-            if (left[i] == 0.0 || from >= end) continue;
-            axpy(end - from, p * left[i], right + from, qp->H + (size_t)i * (size_t)nw + (size_t)from);
-        }
-    }
+    add_outer(qp->H, nw, p, tr, qp->t_first[r], qp->t_end[r], tc, qp->t_first[c], qp->t_end[c]);
+    if (r != c) add_outer(qp->H, nw, p, tc, qp->t_first[c], qp->t_end[c], tr, qp->t_first[r], qp->t_end[r]);
 }
 
 int lmpc_condense(const lmpc_condense_pattern *pattern, const double *P_x, const double *q, const double *A_x,

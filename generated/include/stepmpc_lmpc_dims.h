@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash ba4ba2c204fda5f9a6203c3256d700cfa9d653018a6b9fc1db11d7ad4dd1a646. */
+ * Input hash 6666720a07df5a3e7158c7c5f229f74652210a9539e3850722b7ae466735b1c9. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
