@@ -43,7 +43,7 @@ typedef enum {
     STEPMPC_LMPC_INFEASIBLE = 4,          /* primal infeasible (e.g. plane out of reach): keep the last plan */
     STEPMPC_LMPC_DUAL_INFEASIBLE = 5,     /* unbounded: cannot happen with positive weights */
     STEPMPC_LMPC_INVALID_PARAMETERS = 6,  /* NaN/inf in p, or eta not 0/1 with at most two steps */
-    STEPMPC_LMPC_SOLVER_ERROR = 7         /* OSQP refused the data (e.g. non-convex) */
+    STEPMPC_LMPC_SOLVER_ERROR = 7         /* the solver refused the data (e.g. non-convex) or is not set up */
 } stepmpc_lmpc_status;
 
 /* Which solver stepmpc_lmpc_solve runs (see the top of this file). */

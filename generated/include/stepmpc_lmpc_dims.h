@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 6666720a07df5a3e7158c7c5f229f74652210a9539e3850722b7ae466735b1c9. */
+ * Input hash 4fb9991c666d2814ecfc46677b515ae1b4a5dab9e21863e201cffb01c9bc0f4a. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
