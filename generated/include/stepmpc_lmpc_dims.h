@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 30132b99cd75e57f78eb2fab895c0864914c0e3922965e1bfbda93cc89f80b8f. */
+ * Input hash 6b666de1b112b0b14358e0ee32660df13abbe65b4511d12f64a47d0b55682bc7. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
