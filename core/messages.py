@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from .finite import all_finite
+
 N_JOINTS = 18
 
 
@@ -323,7 +325,7 @@ def decode(kind: type, data: bytes, robot_id: int | None = None) -> Any:
         raise MessageError("non_finite", f"timestamp is {stamp}")
     layout = _LAYOUTS[kind]
     runs = [np.frombuffer(body, "<f8", count, HEADER.size + offset) for offset, count in layout.float_runs]
-    if not all(np.isfinite(run).all() for run in runs):
+    if not all(map(all_finite, runs)):
         bad = next(name for name, base, _, _, run, start, count in layout.fields
                    if base == "f" and not np.isfinite(runs[run][start:start + count]).all())
         raise MessageError("non_finite", f"{kind.__name__}.{bad} contains NaN or infinity")

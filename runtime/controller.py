@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.config import Config
+from stepmpc.finite import all_finite
 from stepmpc.messages import JointCommand, SensorPacket, VelocityCommand
 from stepmpc.model import RobotModel, yaw_of
 
@@ -113,15 +114,14 @@ class Controller:
     def _acceptable(self, sensor: SensorPacket) -> bool:
         if self._last_seq is not None and sensor.seq <= self._last_seq:
             return False
-        values = (np.asarray(sensor.joint_position), np.asarray(sensor.joint_velocity),
-                  np.asarray(sensor.imu_quat_xyzw), np.asarray(sensor.imu_angular_velocity),
-                  np.asarray(sensor.imu_linear_acceleration))
-        if tuple(value.shape for value in values) != self._packet_shapes:
+        values = joints, joint_velocity, quat, rates, acceleration = (
+            np.asarray(sensor.joint_position), np.asarray(sensor.joint_velocity), np.asarray(sensor.imu_quat_xyzw),
+            np.asarray(sensor.imu_angular_velocity), np.asarray(sensor.imu_linear_acceleration))
+        if (joints.shape, joint_velocity.shape, quat.shape, rates.shape, acceleration.shape) != self._packet_shapes:
             return False
         # One finiteness check over all the fields rather than one per field.
-        if not (math.isfinite(sensor.hw_time) and np.isfinite(np.concatenate(values)).all()):
+        if not (math.isfinite(sensor.hw_time) and all_finite(np.concatenate(values))):
             return False
-        quat = values[2]
         return math.sqrt(quat.dot(quat)) > 0.5  # its norm, as np.linalg.norm takes it
 
     def step(self, sensor: SensorPacket, command: VelocityCommand) -> JointCommand:
@@ -160,6 +160,12 @@ class Controller:
         self._last_command = JointCommand(seq=sensor.seq, tau_ff=self._last_tau.copy(), q_des=self._zeros.copy(),
                                           qd_des=qd_des, kp=self._zeros.copy(), kd=self._kd.copy())
         return self._last_command
+
+    def after_step(self) -> None:
+        """The tick's work that its command does not wait for, for the caller to run once the
+        command is out (the node does): the estimator's covariance update. `step` first runs
+        whatever of it is left, so calling this is optional and changes no result."""
+        self.estimator.complete()
 
     def _hold(self, seq: int) -> JointCommand:
         n = self.model.n_joints

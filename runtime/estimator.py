@@ -47,6 +47,8 @@ from stepmpc.config.estimator import EstimatorConfig
 from stepmpc.messages import SensorPacket
 from stepmpc.model import GRAVITY, SIDES, RobotModel
 
+from .geometry import matrix3
+
 _WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 N_STATE = 12
 
@@ -79,14 +81,44 @@ class EstimatedState:
 def quat_to_rotation(quat_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion xyzw (normalised here)."""
     quat = np.asarray(quat_xyzw, float)
-    # The norm as np.linalg.norm takes it (sqrt of the dot product); the products below in Python
-    # floats, which are the same IEEE operations as numpy's scalars', without their overhead.
-    x, y, z, w = (quat / math.sqrt(quat.dot(quat))).tolist()
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    # The norm as np.linalg.norm takes it (sqrt of the dot product); the division and the products
+    # below in Python floats, which are the same IEEE operations as numpy's, without its overhead.
+    norm = math.sqrt(quat.dot(quat))
+    x, y, z, w = (c / norm for c in quat.tolist())
+    return matrix3((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                    2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                    2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+
+
+def rotation_to_quat(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion xyzw of a rotation matrix, by Shoemake's method as Eigen's
+    `Quaternion(matrix)` (what `pin.Quaternion(rotation)` runs) has it, operation for operation and
+    its trace summed as Eigen sums it, m00 + (m11 + m22): the same bits (checked against Pinocchio
+    on 300 000 random rotations and the replayed walks), in Python floats instead of two Pinocchio
+    calls a tick."""
+    m = rotation.tolist()
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    t = m00 + (m11 + m22)
+    if t > 0.0:
+        t = math.sqrt(t + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        return (m21 - m12) * t, (m02 - m20) * t, (m10 - m01) * t, w
+    # The largest diagonal entry i, then j and k cyclically after it.
+    i = 0
+    if m11 > m00:
+        i = 1
+    if m22 > m[i][i]:
+        i = 2
+    j, k = (i + 1) % 3, (i + 2) % 3
+    t = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+    xyz = [0.0, 0.0, 0.0]
+    xyz[i] = 0.5 * t
+    t = 0.5 / t
+    w = (m[k][j] - m[j][k]) * t
+    xyz[j] = (m[j][i] + m[i][j]) * t
+    xyz[k] = (m[k][i] + m[i][k]) * t
+    return xyz[0], xyz[1], xyz[2], w
 
 
 class StateEstimator:
@@ -115,6 +147,7 @@ class StateEstimator:
         self._gravity = np.array([0.0, 0.0, GRAVITY])
         self._measurement: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._process_noise: dict[tuple[bool, ...], np.ndarray] = {}
+        self._pending_covariance: tuple[np.ndarray, np.ndarray] | None = None  # (K, H) of the last update
 
     def _measurement_model(self, velocity_feet: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray]:
         """H and the measurement noise variances (m^2, (m/s)^2) for the feet that measure the base
@@ -180,6 +213,7 @@ class StateEstimator:
         """Advance the filter by dt (s) with one packet; `contact` says which feet are in stance."""
         if not self.initialised:
             self.reset(packet)
+        self.complete()  # the last update's covariance, if the caller has not completed it
         cfg = self.cfg
         stance_time = self.stance_time
         for side in SIDES:
@@ -227,15 +261,25 @@ class StateEstimator:
         s = hp.dot(h.T) + noise
         gain = _solve(s, hp).T
         x += gain.dot(z - h.dot(x))
+        self._pending_covariance = gain, h  # P's own update waits: `complete`
+        return self._state(rot, omega_body, omega, acc, joints)
+
+    def complete(self) -> None:
+        """The last update's measurement update of the covariance, P = (I - K H) P (symmetrised),
+        if it has not run yet. The estimate of that tick does not need it, only the next tick's
+        prediction: the controller runs it once the tick's command is out (`Controller.after_step`),
+        and `update` first, if it has not run; the same operations either way."""
+        if self._pending_covariance is None:
+            return
+        (gain, h), self._pending_covariance = self._pending_covariance, None
+        p = self.P
         covariance = (self._identity - gain.dot(h)).dot(p, out=self._covariance)
         np.add(covariance, covariance.T, out=p)  # P = (P + P^T) / 2: symmetric against rounding
         p *= 0.5
-        return self._state(rot, omega_body, omega, acc, joints)
 
     def _state(self, rot: np.ndarray, omega_body: np.ndarray, omega: np.ndarray, acc: np.ndarray,
                joints: np.ndarray) -> EstimatedState:
-        quat = pin.Quaternion(rot).coeffs()  # xyzw
-        q = np.concatenate([self.x[0:3], quat, joints])  # `RobotModel.configuration`'s layout
+        q = np.concatenate([self.x[0:3], rotation_to_quat(rot), joints])  # `RobotModel.configuration`'s layout
         v = np.concatenate([rot.T.dot(self.x[3:6]), omega_body, self.joint_velocity])
         model, data = self.model.model, self._data
         # One kinematics pass (positions and velocities) for everything below.

@@ -1,6 +1,6 @@
 """The robot's nominal stance as the controller's parts plan with it: CoM height, step width and
 where the line foot's support is centred. Units SI; heights above the ground, lengths in the sole
-frame (x forward)."""
+frame (x forward). And `matrix3`, the 3 x 3 matrices (rotations) the tick builds from floats."""
 
 from __future__ import annotations
 
@@ -12,6 +12,12 @@ from stepmpc.config.robot import Foot
 from stepmpc.model import SIDES, RobotModel
 
 from .terrain import TerrainPlane
+
+
+def matrix3(entries: tuple[float, ...]) -> np.ndarray:
+    """The 3 x 3 matrix of nine Python floats in row order (built flat: numpy's nested-list
+    discovery costs about as much again)."""
+    return np.fromiter(entries, float, 9).reshape(3, 3)
 
 
 @dataclass(frozen=True)

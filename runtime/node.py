@@ -52,6 +52,7 @@ from typing import Callable
 
 import numpy as np
 
+from stepmpc.finite import all_finite
 from stepmpc.hardware import Hardware
 from stepmpc.messages import ArmAction, DriveMode, EstimateAndPlan, MessageError, VelocityCommand
 from stepmpc.model import SIDES
@@ -129,7 +130,7 @@ class RuntimeNode:
         self._consecutive = (self._consecutive + 1) if tsc_failed else 0
         # One check over the three arrays the drives apply (np.all's wrapper, three times, cost
         # some 10 us a tick with cold caches, between the step and the send).
-        if not np.isfinite(np.concatenate((command.tau_ff, command.qd_des, command.kd))).all():
+        if not all_finite(np.concatenate((command.tau_ff, command.qd_des, command.kd))):
             return "non-finite command"
         if self._consecutive >= self.max_consecutive_failures:
             return f"{self._consecutive} TSC failures in a row"
@@ -185,6 +186,7 @@ class RuntimeNode:
                 self.stats.end = "unhealthy"
                 return
             self.hardware.send(command)
+            self.controller.after_step()
             if packet.drive_mode == DriveMode.ARMED:
                 self._sent.append(command.seq)
             self.stats.answered += 1

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from .geometry import matrix3
 from .terrain import TerrainPlane
 from .tsc import FootTarget
 
@@ -36,16 +37,10 @@ def _bump(s: float) -> tuple[float, float, float]:
     return (16 * s**2 * (1 - s) ** 2, 32 * s - 96 * s**2 + 64 * s**3, 32 - 192 * s + 192 * s**2)
 
 
-def _matrix3(entries: tuple[float, ...]) -> np.ndarray:
-    """The 3 x 3 matrix of nine Python floats in row order (built flat: numpy's nested-list
-    discovery costs about as much again)."""
-    return np.fromiter(entries, float, 9).reshape(3, 3)
-
-
 def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation about the world z axis by yaw (rad)."""
     c, s = math.cos(yaw), math.sin(yaw)
-    return _matrix3((c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0))
+    return matrix3((c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0))
 
 
 def landing_rotation(yaw: float, plane: TerrainPlane) -> np.ndarray:
@@ -59,7 +54,7 @@ def landing_rotation(yaw: float, plane: TerrainPlane) -> np.ndarray:
     slope = plane.slope_along(yaw)
     cp, sp = math.cos(slope), math.sin(slope)
     c, s = math.cos(yaw), math.sin(yaw)
-    return _matrix3((c * cp, -s + 0.0, -(c * sp) + 0.0, s * cp + 0.0, c, -(s * sp) + 0.0, sp + 0.0, 0.0, cp))
+    return matrix3((c * cp, -s + 0.0, -(c * sp) + 0.0, s * cp + 0.0, c, -(s * sp) + 0.0, sp + 0.0, 0.0, cp))
 
 
 def swing_target(lift_off: np.ndarray, landing: np.ndarray, landing_yaw: float, plane: TerrainPlane, elapsed: float,

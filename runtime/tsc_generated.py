@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from stepmpc.config.tsc import TscConfig, generated_settings_digest
+from stepmpc.finite import all_finite
 from stepmpc.lmpc_library import LibraryNotBuilt, SolverLibrary, current_library
 from stepmpc.model import SIDES, RobotModel
 from stepmpc.tsc_abi import constraint_blocks, decision_blocks, parameter_blocks, size
@@ -132,7 +133,7 @@ class GeneratedTsc:
                 raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got shape {shape}")
             target[:] = value
         self._packer.write(ref)
-        if not np.isfinite(self._inputs).all():  # the common case in one call; then say which
+        if not all_finite(self._inputs):  # the common case in one call; then say which
             for name, target in targets:
                 if not np.isfinite(target).all():
                     raise ValueError(f"TSC {name}: expected {target.shape[0]} finite values, got non-finite ones")

@@ -41,6 +41,8 @@ class ReferencePacker:
                            f"{side}_reference_wrench", f"{side}_swing_position", f"{side}_swing_velocity",
                            f"{side}_swing_acceleration", f"{side}_swing_rotation")))
                       for side in SIDES]
+        # Per foot, whether `out` holds it in stance (True), swinging (False) or neither yet (None).
+        self._in_contact: dict[str, bool | None] = {side: None for side in SIDES}
 
     def pack(self, ref: TscReference) -> np.ndarray:
         """The parameter vector of `ref`, validated: `out`, written in place (`write`, then
@@ -54,22 +56,28 @@ class ReferencePacker:
 
         A swing foot needs a swing target (ValueError otherwise, as `TaskSpaceController.solve`);
         a stance foot without a reference wrench gets zeros, as the Python TSC's cost reads it.
-        Blocks the QP does not read for a foot (a stance foot's swing target) are packed as zeros
-        and the identity rotation. ValueError names the block of a wrong shape."""
+        Blocks the QP does not read for a foot (a stance foot's swing target, a swing foot's
+        wrench) are packed as zeros and the identity rotation, when the foot's contact changes
+        (only this packer writes `out`). ValueError names the block of a wrong shape."""
         for name, view in self._body:
             _put(name, view, getattr(ref, name))
+        in_contact = self._in_contact
         for side, contact, wrench, position, velocity, acceleration, rotation in self._feet:
             if ref.contact[side]:
-                contact[0] = 1.0
                 _put(*wrench, ref.wrench.get(side, _NO_WRENCH))
-                position[1][...] = velocity[1][...] = acceleration[1][...] = _UNREAD_VECTOR
-                rotation[1][...] = _UNREAD_ROTATION
+                if in_contact[side] is not True:
+                    contact[0] = 1.0
+                    position[1][...] = velocity[1][...] = acceleration[1][...] = _UNREAD_VECTOR
+                    rotation[1][...] = _UNREAD_ROTATION
+                    in_contact[side] = True
                 continue
             target = ref.swing.get(side)
             if target is None:
                 raise ValueError(f"no swing target for foot {side!r}, which is not in contact")
-            contact[0] = 0.0
-            wrench[1][...] = _NO_WRENCH
+            if in_contact[side] is not False:
+                contact[0] = 0.0
+                wrench[1][...] = _NO_WRENCH
+                in_contact[side] = False
             _put(*position, target.position)
             _put(*velocity, target.velocity)
             _put(*acceleration, target.acceleration)

@@ -301,3 +301,16 @@ def test_pack_reference_refuses_bad_references(robot_model):
         pack_reference(dataclasses.replace(ref, com_velocity=np.zeros(2)))
     with pytest.raises(ValueError, match="right_reference_wrench: not finite"):
         pack_reference(dataclasses.replace(ref, wrench={"right": np.full(6, np.nan)}))
+
+
+def test_a_packer_reused_across_contact_changes_packs_as_a_fresh_one(robot_model):
+    """The packer writes a foot's unread blocks only when its contact changes: through stance,
+    swing and back (each side, and flight), every vector equals that of a packer made for it."""
+    from stepmpc.runtime.tsc_parameters import ReferencePacker
+
+    packer = ReferencePacker(robot_model.n_joints)
+    rng = np.random.default_rng(5)
+    for case in ("double support", "left swing", "left swing", "double support", "right swing", "flight",
+                 "double support"):
+        _, _, ref = random_case(robot_model, CONTACTS[case], rng)
+        assert packer.pack(ref).tobytes() == pack_reference(ref).tobytes(), case
