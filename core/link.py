@@ -274,6 +274,27 @@ def next_item(inbox: queue.Queue, timeout: float, poll: float = 0.0):
     return inbox.get(timeout=max(0.0, deadline - time.perf_counter()))
 
 
+IDLE_POLL_S = 0.0001  # s between tries of `poll_until` once its polling time is over (its CPU idles)
+
+
+def poll_until(take_all: Callable[[], list], deadline: float, poll: float = 0.0) -> list:
+    """The first non-empty list `take_all()` returns (what Zenoh's own queues hold: `take`),
+    trying until `deadline` (time.perf_counter, s), then its empty answer: for the first `poll` s
+    yielding the CPU between tries (the Zenoh threads that fill the queues may need it), then
+    sleeping IDLE_POLL_S between them. Zenoh's queues cannot be waited on with a timeout; as in
+    `next_item`, polling first keeps the CPU awake for a message due within a tick's compute."""
+    poll_end = min(deadline, time.perf_counter() + poll)
+    while True:
+        items = take_all()
+        now = time.perf_counter()
+        if items or now >= deadline:
+            return items
+        if now < poll_end:
+            os.sched_yield()
+        else:
+            time.sleep(min(IDLE_POLL_S, deadline - now))
+
+
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     """A tcp endpoint on a port that is free now (tests: one per run, so parallel runs never collide)."""
     import socket

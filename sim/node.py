@@ -5,10 +5,10 @@ Each hardware tick the node publishes, in this order: the velocity command of th
 hw/oracle), the sensor packet (hw/sensor), the status (hw/status; at the telemetry rate and when
 the drives or the fall change) and the ground truth (tools/ground_truth; at the telemetry rate).
 The session log has every one of them at every tick. Joint commands (hw/command) and
-arm requests (hw/arm): in lockstep they are decoded in Zenoh's thread as they arrive and queued
-(the tick loop waits for them polling the queue first: `stepmpc.link.next_item`);
-in realtime Zenoh's own queues hold them (`stepmpc.link.subscribe_queued`: they are in even while
-the tick loop holds the GIL) and the tick loop takes them at each deadline. Anything malformed,
+arm requests (hw/arm): Zenoh's own queues hold them (`stepmpc.link.subscribe_queued`: they are
+in even while the tick loop holds the GIL, and no Python runs in Zenoh's thread) and the tick loop
+takes and decodes them: in lockstep as it waits for the answer to its packet (polling the queues
+first: `stepmpc.link.poll_until`), in realtime at each deadline. Anything malformed,
 any command the acceptance rules refuse (`stepmpc.sim.emulator`: future, stale, repeated,
 invalid) and any arm request with an unknown action is refused, counted by reason (the status,
 the outcome's `refusals`) and logged (fault/*), never applied.
@@ -45,14 +45,12 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import queue
 import threading
 import time
 from dataclasses import asdict, dataclass, field
 
 from stepmpc.config import to_plain
-from stepmpc.link import (LOCKSTEP_POLL_S, Publisher, hardware_session, keys, next_item, subscribe, subscribe_queued,
-                          take)
+from stepmpc.link import LOCKSTEP_POLL_S, Publisher, hardware_session, keys, poll_until, subscribe_queued, take
 from stepmpc.messages import (SCHEMA_VERSION, ArmAction, ArmRequest, DriveMode, EmulatorStatus, JointCommand,
                               MessageError, decode)
 
@@ -63,7 +61,7 @@ from .emulator import Emulator
 
 REPUBLISH_PERIOD = 0.05  # s, re-publication of the pending sensor packet while waiting
 ARM_WAIT = 60.0  # s, how long the node waits for the first arm request before giving up
-INBOUND_CAPACITY = 1000  # realtime: commands (or arm requests) Zenoh holds until the tick loop takes them (2 s)
+INBOUND_CAPACITY = 1000  # commands (or arm requests) Zenoh holds until the tick loop takes them (2 s of ticks)
 ARM_POLL_PERIOD = 0.001  # s, realtime: how often the node looks for the first arm request in Zenoh's queue
 
 
@@ -90,7 +88,6 @@ class EmulatorNode:
         link = emulator.hw.link
         self.robot_id = link.robot_id
         self.keys = keys(self.robot_id)
-        self.inbox: queue.Queue = queue.Queue()
         self.run_wall_time: float | None = None  # s, from arming to the end of the run
         self.counters = Counters()
         self._last_heard = time.perf_counter()  # when a command or an arm request last came
@@ -114,13 +111,8 @@ class EmulatorNode:
         # Arm requests before commands: a re-arm, then the commands that follow it (Zenoh keeps
         # the order of one key's messages, not across keys).
         inbound = ((self.keys.arm, ArmRequest), (self.keys.command, JointCommand))
-        if lockstep:
-            self.subs = [subscribe(self.session, key, lambda data, kind=kind: self._on_bytes(kind, data))
-                         for key, kind in inbound]
-            self._queued = []
-        else:
-            self.subs = [subscribe_queued(self.session, key, INBOUND_CAPACITY) for key, _ in inbound]
-            self._queued = [(sub, kind) for sub, (_, kind) in zip(self.subs, inbound)]
+        self.subs = [subscribe_queued(self.session, key, INBOUND_CAPACITY) for key, _ in inbound]
+        self._queued = [(sub, kind) for sub, (_, kind) in zip(self.subs, inbound)]
 
     def request_stop(self, *_signal) -> None:
         """End the run at the next tick boundary (or while waiting for the first arm request)
@@ -129,18 +121,8 @@ class EmulatorNode:
         self._stop_requested = True
 
     # -------------------------------------------------------------- inbound (Zenoh threads)
-    def _on_bytes(self, kind: type, data: bytes) -> None:
-        try:
-            msg = decode(kind, data, self.robot_id)
-        except MessageError as err:
-            self.inbox.put(("fault", err.reason, str(err)))
-        except Exception as err:  # nothing malformed may take the node down
-            self.inbox.put(("fault", "decode", f"{type(err).__name__}: {err}"))
-        else:
-            self.inbox.put(("msg", msg))
-
     def _arrivals(self) -> list[tuple[type, bytes]]:
-        """Realtime: what Zenoh's queues hold now, (kind, wire bytes), not decoded yet."""
+        """What Zenoh's queues hold now, (kind, wire bytes), not decoded yet."""
         arrivals = []
         for sub, kind in self._queued:
             while (data := take(sub)) is not None:
@@ -148,36 +130,35 @@ class EmulatorNode:
         return arrivals
 
     def _handle(self, arrivals: list[tuple[type, bytes]]) -> list[JointCommand]:
-        """Realtime: decode and handle `arrivals` (see `_drain`); returns the joint commands."""
-        for kind, data in arrivals:
-            self._on_bytes(kind, data)
-        return self._drain()
-
-    def _drain(self, block_until: float | None = None) -> list[JointCommand]:
-        """Handle queued inbound items; with `block_until` (perf_counter s), wait for the first
-        one up to then. Returns the joint commands, in arrival order."""
+        """Decode and handle `arrivals` in order: a malformed one is refused and logged, an arm
+        request acts at once; returns the joint commands."""
+        em = self.emulator
         commands = []
-        while True:
+        for kind, data in arrivals:
             try:
-                if block_until is None:
-                    item = self.inbox.get_nowait()
-                else:  # lockstep: a wait for the runtime's answer polls first (stepmpc.link.next_item)
-                    item = next_item(self.inbox, max(0.0, block_until - time.perf_counter()), LOCKSTEP_POLL_S)
-                    block_until = None
-            except queue.Empty:
-                return commands
-            em = self.emulator
-            if item[0] == "fault":
+                msg = decode(kind, data, self.robot_id)
+            except Exception as err:  # nothing malformed may take the node down
+                reason, detail = (err.reason, str(err)) if isinstance(err, MessageError) else (
+                    "decode", f"{type(err).__name__}: {err}")
                 with self.counters.lock:
                     self.counters.rejected += 1
-                self.recorder.fault(em.seq, item[1], item[2])
+                self.recorder.fault(em.seq, reason, detail)
                 continue
             self._last_heard = time.perf_counter()
-            if isinstance(item[1], ArmRequest):
-                self.recorder.record("arm", item[1], arrival_tick=em.seq)  # every request, refused ones too
-                self._arm_request(item[1])
+            if isinstance(msg, ArmRequest):
+                self.recorder.record("arm", msg, arrival_tick=em.seq)  # every request, refused ones too
+                self._arm_request(msg)
             else:
-                commands.append(item[1])
+                commands.append(msg)
+        return commands
+
+    def _drain(self, block_until: float | None = None) -> list[JointCommand]:
+        """Lockstep: handle what Zenoh's queues hold; with `block_until` (perf_counter s), wait
+        for the first arrival up to then, polling first (`stepmpc.link.poll_until`). Returns the
+        joint commands, in arrival order (arm requests before commands: one queue per key)."""
+        if block_until is None:
+            return self._handle(self._arrivals())
+        return self._handle(poll_until(self._arrivals, block_until, LOCKSTEP_POLL_S))
 
     def _arm_request(self, request: ArmRequest) -> None:
         em = self.emulator

@@ -1,5 +1,5 @@
-"""stepmpc.link.next_item: the lockstep wait (poll, then block) gets what another thread puts,
-and gives up at its timeout."""
+"""stepmpc.link.next_item and poll_until: the lockstep waits (poll, then block or sleep) get what
+another thread puts, and give up at their timeout."""
 
 import queue
 import threading
@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from stepmpc.link import next_item
+from stepmpc.link import next_item, poll_until
 
 
 def _put_later(inbox: queue.Queue, delay: float, item) -> threading.Thread:
@@ -37,4 +37,31 @@ def test_nothing_raises_empty_at_the_timeout(poll):
     start = time.perf_counter()
     with pytest.raises(queue.Empty):
         next_item(inbox, timeout=0.05, poll=poll)
+    assert 0.05 <= time.perf_counter() - start < 0.5
+
+
+def _filled_later(box: list, delay: float, item) -> threading.Thread:
+    thread = threading.Thread(target=lambda: (time.sleep(delay), box.append(item)))
+    thread.start()
+    return thread
+
+
+def _take_all(box: list):
+    return lambda: [box.pop(0) for _ in range(len(box))]
+
+
+@pytest.mark.parametrize("delay", [0.0005, 0.05])  # while it polls; once it sleeps between tries
+def test_poll_until_takes_what_arrives_from_another_thread(delay):
+    box: list = []
+    thread = _filled_later(box, delay, "command")
+    start = time.perf_counter()
+    assert poll_until(_take_all(box), start + 5.0, poll=0.01) == ["command"]
+    assert time.perf_counter() - start < 1.0  # at once, not at the deadline (5 s)
+    thread.join()
+
+
+@pytest.mark.parametrize("poll", [0.0, 0.01, 1.0])  # sleeping only; polling, then sleeping; polling past the deadline
+def test_poll_until_gives_the_empty_answer_at_its_deadline(poll):
+    start = time.perf_counter()
+    assert poll_until(_take_all([]), start + 0.05, poll=poll) == []
     assert 0.05 <= time.perf_counter() - start < 0.5
