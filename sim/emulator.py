@@ -40,6 +40,7 @@ import pybullet
 
 from stepmpc.config import Config, ConfigError
 from stepmpc.config.scenario import Scenario, load_scenario
+from stepmpc.finite import all_finite
 from stepmpc.hardware import scenario_velocity
 from stepmpc.messages import (DriveMode, GroundTruth, JointCommand, OracleState, SensorPacket,
                               VelocityCommand)
@@ -140,6 +141,17 @@ class Emulator:
                                          "orientation_std", "orientation_bias_walk")})
         self.encoder_offset = self._encoder_offset(faults.encoder_offset)
         self.velocity_limit = np.array([j["velocity"] for j in limits])
+        # The standard deviations of each tick's draws, in their order, for one draw call each (a
+        # Generator call per vector cost some 2 us a tick apiece): the biases' random walk
+        # (`_drift_biases`: gyro, accelerometer, orientation), then the sensors' noise
+        # (`sensor_packet`: encoder positions if noisy, velocities, gyro, accelerometer, orientation).
+        imu, enc, n = self.imu_noise, self.hw.encoder, len(limits)
+        root_dt = math.sqrt(self.hw.tick_period)
+        self._bias_walk_std = np.repeat([imu.gyro_bias_walk * root_dt, imu.accel_bias_walk * root_dt,
+                                         imu.orientation_bias_walk * root_dt], 3)
+        self._sensor_noise_std = np.concatenate([np.full(n, enc.position_std) if enc.position_std else np.zeros(0),
+                                                 np.full(n, enc.velocity_std),
+                                                 np.repeat([imu.gyro_std, imu.accel_std, imu.orientation_std], 3)])
         self._build_world()
         self.reset()
 
@@ -281,7 +293,7 @@ class Emulator:
         if any(np.shape(a) != (n,) for a in arrays):
             return "invalid"
         values = np.concatenate(arrays)  # one check of all five (a command arrives every tick)
-        if not np.isfinite(values).all() or (values[3 * n:] < 0).any():  # the gains kp, kd
+        if not all_finite(values) or (values[3 * n:] < 0).any():  # the gains kp, kd
             return "invalid"
         return None
 
@@ -408,27 +420,31 @@ class Emulator:
 
     # ----------------------------------------------------------------- sensors
     def _drift_biases(self) -> None:
-        root_dt, imu = math.sqrt(self.hw.tick_period), self.imu_noise
-        self.gyro_bias += self.rng.normal(0.0, imu.gyro_bias_walk * root_dt, 3)
-        self.accel_bias += self.rng.normal(0.0, imu.accel_bias_walk * root_dt, 3)
-        self.orientation_bias += self.rng.normal(0.0, imu.orientation_bias_walk * root_dt, 3)
+        walk = self.rng.normal(0.0, self._bias_walk_std)  # gyro, accelerometer, orientation: 3 each
+        self.gyro_bias += walk[0:3]
+        self.accel_bias += walk[3:6]
+        self.orientation_bias += walk[6:9]
 
     def sensor_packet(self) -> SensorPacket:
         """Encoders and IMU now, with the configured noise (draws from the seeded generator)."""
-        enc, imu, rng = self.hw.encoder, self.imu_noise, self.rng
+        enc = self.hw.encoder
         state = self._physics_state()
         q, qd, rot = state.q, state.qd, state.base_rotation
-        q_meas = q + rng.normal(0.0, enc.position_std, q.shape) if enc.position_std else q.copy()
+        # One draw for all the noise, in the order of `_sensor_noise_std`.
+        noise = self.rng.normal(0.0, self._sensor_noise_std)
+        n = 0 if not enc.position_std else len(q)
+        q_meas = q + noise[:n] if n else q.copy()
         if self.encoder_offset is not None:
             q_meas += self.encoder_offset
         if enc.position_resolution > 0.0:
             q_meas = np.round(q_meas / enc.position_resolution) * enc.position_resolution
-        qd_meas = qd + rng.normal(0.0, enc.velocity_std, qd.shape)
+        gyro_noise, accel_noise, orientation_noise = noise[n + len(qd):].reshape(3, 3)
+        qd_meas = qd + noise[n:n + len(qd)]
         quat = np.array(self.body._quat_from_matrix(rot))
-        gyro = rot.T @ state.base_angular_velocity + self.gyro_bias + rng.normal(0.0, imu.gyro_std, 3)
+        gyro = rot.T @ state.base_angular_velocity + self.gyro_bias + gyro_noise
         specific_force = rot.T @ (self.base_acceleration + _GRAVITY_UP)
-        accel = specific_force + self.accel_bias + rng.normal(0.0, imu.accel_std, 3)
-        error = self.orientation_bias + rng.normal(0.0, imu.orientation_std, 3)
+        accel = specific_force + self.accel_bias + accel_noise
+        error = self.orientation_bias + orientation_noise
         imu_quat = _quat_multiply(quat, _small_rotation(error))
         return SensorPacket(seq=self.seq, hw_time=self.time, drive_mode=int(self.drive_mode),
                             last_command_seq=getattr(self, "applied_seq", -1), joint_position=q_meas,
