@@ -75,7 +75,20 @@ add_library(stepmpc_tsc_objects OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/stepmpc_t
   ${DAQP_SOURCES})
 target_include_directories(stepmpc_tsc_objects PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/daqp/include)
-target_compile_options(stepmpc_tsc_objects PRIVATE ${STEPMPC_FLAGS})
+# The TSC's DAQP sets its dense QP up afresh every tick (H changes with q): the Cholesky factor of
+# H, its inverse and M = A R^-1 are most of the TSC's instructions. -funroll-loops, and AVX2
+# (-march=x86-64-v3, Haswell and later) where the x86-64 build machine has it: 20 % fewer
+# instructions in the TSC a tick (callgrind, a replayed lockstep walk: 0.43 M -> 0.34 M), bitwise
+# the same results (no fused multiply-add with -ffp-contract=off, no reassociation).
+set(STEPMPC_TSC_FLAGS -funroll-loops)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT CMAKE_CROSSCOMPILING)
+  include(CheckCSourceRuns)
+  check_c_source_runs("int main(void) { return !__builtin_cpu_supports(\"avx2\"); }" STEPMPC_BUILD_HAS_AVX2)
+  if(STEPMPC_BUILD_HAS_AVX2)
+    list(APPEND STEPMPC_TSC_FLAGS -march=x86-64-v3)
+  endif()
+endif()
+target_compile_options(stepmpc_tsc_objects PRIVATE ${STEPMPC_FLAGS} ${STEPMPC_TSC_FLAGS})
 set_target_properties(stepmpc_tsc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(stepmpc_tsc_static STATIC $<TARGET_OBJECTS:stepmpc_tsc_objects>)

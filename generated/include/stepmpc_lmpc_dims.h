@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash f19fb8cc59f3245310d6a5b184b8d8fe727f79b252ca40c0ef0c95343fe8ef8e. */
+ * Input hash 5725a7a6268f34c3e62f1bfe6f5edab775b0875675919dbf45df2d2a670e96f7. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
