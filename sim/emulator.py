@@ -141,10 +141,11 @@ class Emulator:
                                          "orientation_std", "orientation_bias_walk")})
         self.encoder_offset = self._encoder_offset(faults.encoder_offset)
         self.velocity_limit = np.array([j["velocity"] for j in limits])
-        # The standard deviations of each tick's draws, in their order, for one draw call each (a
-        # Generator call per vector cost some 2 us a tick apiece): the biases' random walk
-        # (`_drift_biases`: gyro, accelerometer, orientation), then the sensors' noise
-        # (`sensor_packet`: encoder positions if noisy, velocities, gyro, accelerometer, orientation).
+        # The standard deviations of each tick's draws, in their order, for one draw each (a
+        # Generator call per vector cost some 2 us apiece): the biases' random walk (`_drift_biases`:
+        # gyro, accelerometer, orientation), then the sensors' noise (`sensor_packet`: encoder
+        # positions if noisy, velocities, gyro, accelerometer, orientation). `rng.normal(0, s, n)` is
+        # 0 + s z for n standard normal draws z: `_gaussian` gives the same values in one call.
         imu, enc, n = self.imu_noise, self.hw.encoder, len(limits)
         root_dt = math.sqrt(self.hw.tick_period)
         self._bias_walk_std = np.repeat([imu.gyro_bias_walk * root_dt, imu.accel_bias_walk * root_dt,
@@ -419,8 +420,13 @@ class Emulator:
             self.fall = FallInfo(self.time, f"torso tilt {tilt:.3f} rad > {limits.max_tilt} rad")
 
     # ----------------------------------------------------------------- sensors
+    def _gaussian(self, std: np.ndarray) -> np.ndarray:
+        """Zero-mean normal draws of standard deviations `std`: `rng.normal(0.0, std)`'s values
+        (0 + std z, z standard normal, in order), without its per-element broadcasting."""
+        return self.rng.standard_normal(len(std)) * std + 0.0
+
     def _drift_biases(self) -> None:
-        walk = self.rng.normal(0.0, self._bias_walk_std)  # gyro, accelerometer, orientation: 3 each
+        walk = self._gaussian(self._bias_walk_std)  # gyro, accelerometer, orientation: 3 each
         self.gyro_bias += walk[0:3]
         self.accel_bias += walk[3:6]
         self.orientation_bias += walk[6:9]
@@ -431,7 +437,7 @@ class Emulator:
         state = self._physics_state()
         q, qd, rot = state.q, state.qd, state.base_rotation
         # One draw for all the noise, in the order of `_sensor_noise_std`.
-        noise = self.rng.normal(0.0, self._sensor_noise_std)
+        noise = self._gaussian(self._sensor_noise_std)
         n = 0 if not enc.position_std else len(q)
         q_meas = q + noise[:n] if n else q.copy()
         if self.encoder_offset is not None:
