@@ -1,5 +1,5 @@
 /* Dimensions and layout of the generated LMPC (written by `stepmpc codegen`; do not edit).
- * Input hash 6b666de1b112b0b14358e0ee32660df13abbe65b4511d12f64a47d0b55682bc7. */
+ * Input hash 9713894df591d001e2df89969db06393a68795273d3aab4bc4668d184abad032. */
 #ifndef STEPMPC_LMPC_DIMS_H
 #define STEPMPC_LMPC_DIMS_H
 
