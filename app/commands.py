@@ -125,8 +125,12 @@ def run_model(args) -> int:
         row(f"nominal-stance CoM {axis} [m]", pin["com"][i], pb["com"][i])
     print(f"  base height in the nominal stance: {result['base_height']:.4f} m "
           f"(CoM height {pin['com'][2]:.4f} m)")
+    model = RobotModel(robot)
     print(f"  widest sideways step (a straight leg at the nominal base height, sole to sole): "
-          f"{RobotModel(robot).lateral_reach:.3f} m")
+          f"{model.lateral_reach:.3f} m")
+    forward, backward = model.sagittal_reach()
+    print(f"  a straight leg reaches the ground {forward:.3f} m ahead of and {backward:.3f} m behind the nominal "
+          f"CoM, {model.stride_reach:.3f} m sole to sole fore-aft (at the nominal base height)")
     print("  composite inertia about the CoM, world axes [kg m^2]:")
     for i in range(3):
         a = " ".join(f"{v:9.5f}" for v in pin["inertia"][i])

@@ -245,6 +245,56 @@ class RobotModel:
         return [dict(name=j.name, lower=j.lower, upper=j.upper, velocity=j.velocity_limit, effort=j.effort_limit,
                      rotor_inertia=j.rotor_inertia) for j in self.robot.actuated_joints]
 
+    def sagittal_reach(self, com_rise: float = 0.0) -> tuple[float, float]:
+        """How far ahead of and behind the nominal stance's CoM (m, world x, both positive) the left
+        sole reaches the ground with the left leg straight (every leg joint at zero but the hip
+        pitch, swept forward and back within its limits until the sole rises to the ground), the
+        hip roll at its nominal angle and the base `com_rise` m above its nominal height. The
+        LMPC's leg-extension bound r_max^x (eq. (11), the step relative to the CoM) beyond the
+        smaller asks for a step the legs cannot take; `com_rise` shows how a climbing CoM (the
+        vault) shortens the reach."""
+        q = self.nominal_configuration.copy()
+        q[2] += com_rise
+        com_x = self.com(self.nominal_configuration)[0]
+        leg = self._left_leg()
+        roll = next(j for j in leg if j.axis is not None and abs(j.axis[0]) > 0.99)
+        pitch = leg[[j.axis is not None and abs(j.axis[1]) > 0.99 for j in leg].index(True)]  # the first about y: the hip's
+        for joint in leg:
+            if joint is not roll:
+                q[self._index_q(joint.name)] = 0.0
+        index = self._index_q(pitch.name)
+        reach = []
+        # About +y a negative hip pitch swings the foot forward (+x), a positive one back.
+        for last in ((pitch.lower, pitch.upper) if pitch.axis[1] > 0 else (pitch.upper, pitch.lower)):
+            for angle in np.linspace(0.0, last, 2001):
+                q[index] = angle
+                sole = self.foot_placement(q, "left").translation
+                if sole[2] >= 0.0:
+                    reach.append(abs(float(sole[0] - com_x)))
+                    break
+            else:
+                raise RuntimeError(f"the straight left leg does not reach the ground within {pitch.name}'s limits")
+        return reach[0], reach[1]
+
+    @cached_property
+    def stride_reach(self) -> float:
+        """The longest fore-aft step the legs span, sole to sole (m): the stance leg straight
+        behind the CoM, the swing leg straight ahead of it, the base at its nominal height
+        (`sagittal_reach`). The stride bound from the stance sole (eq. (10)'s delta_c_max^x, the
+        capture-point policy's stride_limit.forward) beyond it asks for a step the legs cannot take."""
+        forward, backward = self.sagittal_reach()
+        return forward + backward
+
+    def _index_q(self, joint_name: str) -> int:
+        """The index of a joint's angle in q."""
+        return self.model.joints[self.model.getJointId(joint_name)].idx_q
+
+    def _left_leg(self) -> list[Joint]:
+        """The actuated joints from the base to the left sole, in chain order."""
+        chain = [self.model.names[j] for j in self.model.supports[self.model.frames[self.feet["left"].sole].parentJoint]]
+        joints = {j.name: j for j in self.robot.actuated_joints}
+        return [joints[name] for name in chain if name in joints]
+
     @cached_property
     def lateral_reach(self) -> float:
         """The widest step this robot's legs reach sideways, m: left sole minus right sole along
@@ -253,13 +303,11 @@ class RobotModel:
         nominal height. A stride bound beyond it asks for a step the legs cannot take; one close
         to it, for a straight, singular leg."""
         q = self.nominal_configuration.copy()
-        chain = [self.model.names[j] for j in self.model.supports[self.model.frames[self.feet["left"].sole].parentJoint]]
-        joints = {j.name: j for j in self.robot.actuated_joints}
-        leg = [joints[name] for name in chain if name in joints]
+        leg = self._left_leg()
         roll = next(j for j in leg if j.axis is not None and abs(j.axis[0]) > 0.99)
         for joint in leg:
-            q[self.model.joints[self.model.getJointId(joint.name)].idx_q] = 0.0
-        index = self.model.joints[self.model.getJointId(roll.name)].idx_q
+            q[self._index_q(joint.name)] = 0.0
+        index = self._index_q(roll.name)
         # About +x a positive angle swings the left foot outward (+y); about -x a negative one.
         last = roll.upper if roll.axis[0] > 0 else roll.lower
         right = self.foot_placement(q, "right").translation[1]

@@ -146,7 +146,8 @@ class Controller:
         else:
             plan = self.stepping.plan(tick, phase, self.supervisor.stride_velocity(command))
             self.step_target = plan.target
-            ref = self.references.walking(tick, phase, plan, self.supervisor.lift_off)
+            ref = self.references.walking(tick, phase, plan, self.supervisor.lift_off,
+                                          recovering=self.supervisor.recovering(command))
         start = time.perf_counter_ns()
         result = self.tsc.solve(state.q, state.v, ref)
         self.counters.tsc_us.append((time.perf_counter_ns() - start) * 1e-3)

@@ -2,9 +2,10 @@
 
 Standing: the CoM at the supervisor's standing target, at rest, the weight shared by both feet.
 Walking: the stepping strategy's plan sample when it has one (CoM, velocity, acceleration and
-stance wrench), its height capped at `gait.com_height_cap` above the nominal height over the
-terrain plane, else the linear inverted pendulum about the stance sole; the swing foot on its
-trajectory from lift-off to the step target. The torso's reference stays level at the heading
+stance wrench), its height capped at `gait.com_height_cap` (`recovery_com_height_cap` in the
+first steps of a push recovery from standing) above the nominal height over the terrain plane, else the
+linear inverted pendulum about the stance sole; the swing foot on its trajectory from lift-off
+to the step target. The torso's reference stays level at the heading
 reference in both. Units SI; world frame x forward, y left, z up.
 """
 
@@ -40,8 +41,11 @@ class ReferenceBuilder:
                             torso_angular_velocity=self._torso_angular_velocity(tick),
                             joint_positions=self.nominal_joints, wrench=static_wrenches(com, tick.state.sole, self.mass))
 
-    def walking(self, tick: Tick, phase: GaitPhase, plan: StepPlan, lift_off: np.ndarray) -> TscReference:
-        """Single support on phase.stance; the swing foot from `lift_off` (m, world) to plan.target."""
+    def walking(self, tick: Tick, phase: GaitPhase, plan: StepPlan, lift_off: np.ndarray,
+                recovering: bool = False) -> TscReference:
+        """Single support on phase.stance; the swing foot from `lift_off` (m, world) to plan.target;
+        `recovering`: the first steps of a push recovery from standing (`GaitSupervisor.recovering`),
+        where the height cap is `recovery_com_height_cap`."""
         state = tick.state
         torso = yaw_rotation(tick.yaw_ref)
         omega_ref = self._torso_angular_velocity(tick)
@@ -50,7 +54,9 @@ class ReferenceBuilder:
             # The plan's CoM and wrench; the torso keeps its level reference: the plan starts from
             # the measured tilt, and tracking it would leave the tilt uncorrected by the TSC.
             com_pos, com_vel, acc, wrench = sample.com, sample.com_velocity, sample.com_acceleration, sample.wrench
-            top = self.geometry.com_height_over(tick.plane, state.com) + self.gait_cfg.com_height_cap
+            cap = min(self.gait_cfg.com_height_cap, self.gait_cfg.recovery_com_height_cap) if recovering \
+                else self.gait_cfg.com_height_cap
+            top = self.geometry.com_height_over(tick.plane, state.com) + cap
             if com_pos[2] > top:  # capped: the plan's climb is not followed (config/gait.toml)
                 com_pos = np.array([com_pos[0], com_pos[1], top])
                 com_vel = np.array([com_vel[0], com_vel[1], min(com_vel[2], 0.0)])

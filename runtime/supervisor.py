@@ -67,7 +67,7 @@ class GaitSupervisor:
             side = self._capture_outside_feet(state, tick.yaw_ref)
             if side is not None:  # pushed: step at once, a short reactive step
                 self._start_walking(side, k, state, self._reactive_step_duration(side, k, state, tick.yaw_ref))
-            elif self._walk_requested(command):
+            elif self.walk_requested(command):
                 self._shift_then_walk(tick)
             elif self.shift_side is not None:  # the request went away during the weight shift
                 self.shift_side = None
@@ -78,7 +78,7 @@ class GaitSupervisor:
             # capture point inside the support of both feet (with the landing foot down); and the
             # feet side by side, as a standing start has them: standing keeps the feet where they
             # landed, and a push from a staggered stance was lost (steps in place until then).
-            want_stop = (not self._walk_requested(command)
+            want_stop = (not self.walk_requested(command)
                          and np.linalg.norm(state.com_velocity[:2]) < self.cfg.rest_speed
                          and self._capture_outside_feet(state, tick.yaw_ref) is None
                          and self._stagger(state, tick.yaw_ref) <= self.cfg.stop_stagger)
@@ -98,9 +98,17 @@ class GaitSupervisor:
             self.stand_com = self._standing_com(state, tick.yaw_ref, tick.plane)
         return gait.phase()
 
-    def _walk_requested(self, command: VelocityCommand) -> bool:
+    def walk_requested(self, command: VelocityCommand) -> bool:
+        """Whether `command` asks for motion (else standing, or stepping to recover from a push)."""
         threshold = self.cfg.walk_speed_threshold
         return max(abs(command.forward), abs(command.lateral), abs(command.yaw_rate) * TURN_RADIUS) > threshold
+
+    def recovering(self, command: VelocityCommand) -> bool:
+        """Whether the walking step now is one of the first `recovery_com_height_steps` of a push
+        recovery from standing (stepping with no walking command), whose CoM height the TSC caps
+        at `recovery_com_height_cap` (`references`)."""
+        return (self.gait.mode == WALK and self.gait.steps < self.cfg.recovery_com_height_steps
+                and not self.walk_requested(command))
 
     def _capture_outside_feet(self, state: EstimatedState, yaw_ref: float) -> str | None:
         """The side to step with if the capture point has left the feet's support (heading
@@ -138,7 +146,7 @@ class GaitSupervisor:
         stride offsets are only a model of the robot)."""
         state, command = tick.state, tick.command
         self._touchdowns = self._touchdowns[-2:] + [(tick.time, state.com[:2].copy())]
-        if not self._walk_requested(command):  # recovering from a push: the stepping, not a trim
+        if not self.walk_requested(command):  # recovering from a push: the stepping, not a trim
             self.velocity_trim[:] = 0.0
             return
         if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:

@@ -70,6 +70,12 @@ class GaitConfig:
     com_height_cap: float = field(metadata=check(
         ge=0.0, unit="m", doc="the TSC's CoM height reference at most this far above the nominal "
             "(a height the legs cannot reach, e.g. 1.0 m: the plan's)"))
+    recovery_com_height_cap: float = field(metadata=check(
+        ge=0.0, unit="m", doc="com_height_cap in the first recovery_com_height_steps steps of a push recovery "
+            "from standing (no walking command); 1.0 m: com_height_cap's"))
+    recovery_com_height_steps: int = field(metadata=check(
+        ge=0, doc="how many steps of a push recovery from standing recovery_com_height_cap holds for, the "
+            "reactive step first (0: none)"))
     stride_limit: StrideLimit
     adaptive_frequency: AdaptiveFrequency
 

@@ -103,3 +103,23 @@ def test_the_stride_bounds_are_within_the_legs_reach(config, robot_model):
     assert 0.3 < reach < 1.0  # a leg's length, sideways
     assert config.gait.stride_limit.lateral_max <= reach
     assert config.lmpc.delta_c_max[1] <= reach
+
+
+def test_the_fore_aft_stride_bounds_are_within_the_legs_reach(config, robot_model):
+    """The stride bounds from the stance sole (eq. (10)'s delta_c_max^x, the capture-point
+    policy's stride_limit.forward) ask for no step longer than two straight legs span at the
+    nominal base height, from this robot's model."""
+    forward, backward = robot_model.sagittal_reach()
+    assert 0.2 < forward < 0.6 and 0.2 < backward < 0.6  # a leg's length, swung
+    assert robot_model.stride_reach == pytest.approx(forward + backward)
+    assert config.gait.stride_limit.forward <= robot_model.stride_reach
+    assert config.lmpc.delta_c_max[0] <= robot_model.stride_reach
+
+
+def test_a_climbing_com_shortens_the_legs_reach(robot_model):
+    """The vault (README, push recovery): with the base 9 cm above its nominal height a straight
+    leg reaches little more than half as far ahead of the CoM; 10 cm below, further."""
+    forward, backward = robot_model.sagittal_reach()
+    up, down = robot_model.sagittal_reach(0.09), robot_model.sagittal_reach(-0.10)
+    assert up[0] < 0.6 * forward and up[1] < 0.6 * backward
+    assert down[0] > forward and down[1] > backward

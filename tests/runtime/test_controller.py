@@ -130,3 +130,33 @@ def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_
     np.testing.assert_array_equal(ref.com_position[:2], climbing.com[:2])  # the plan's, horizontally
     np.testing.assert_array_equal(ref.com_velocity[:2], climbing.com_velocity[:2])
     np.testing.assert_array_equal(ref.wrench["left"], climbing.wrench)
+
+
+@pytest.mark.parametrize("recovering", [True, False])
+def test_the_recovery_cap_holds_only_while_recovering(config, robot_model, recovering):
+    # gait.recovery_com_height_cap (in a push recovery from standing) over com_height_cap (1.0 m:
+    # the plan's height): a plan climbing 5 cm is held at the nominal height only while recovering.
+    from stepmpc.runtime.gait import GaitPhase
+    from stepmpc.runtime.geometry import StanceGeometry
+    from stepmpc.runtime.planner import PlanSample
+    from stepmpc.runtime.references import ReferenceBuilder
+    from stepmpc.runtime.strategy import StepPlan
+    from stepmpc.runtime.terrain import FLAT
+    from stepmpc.runtime.tick import Tick
+
+    gait = dataclasses.replace(config.gait, com_height_cap=1.0, recovery_com_height_cap=0.0)
+    geometry = StanceGeometry.of(robot_model, config.robot.foot)
+    builder = ReferenceBuilder(robot_model, geometry, gait)
+    state = StateEstimator(robot_model, config.estimator).update(standing_packet(robot_model, 1),
+                                                                 {s: True for s in SIDES}, 0.0)
+    nominal = geometry.com_height_over(FLAT, state.com)
+    climbing = PlanSample(com=np.array([0.0, 0.0, nominal + 0.05]), com_velocity=np.array([0.1, 0.0, 0.4]),
+                          com_acceleration=np.array([0.5, 0.0, 3.0]), torso_rpy=np.zeros(3),
+                          torso_angular_velocity=np.zeros(3), wrench=np.array([0.0, 0.0, 320.0, 0.0, 0.0, 0.0]))
+    phase = GaitPhase("walk", "left", "right", 0.1, 0.3, {"left": True, "right": False})
+    tick = Tick(0.1, 0.002, 1.0, state, VelocityCommand(), 0.0, FLAT)
+    ref = builder.walking(tick, phase, StepPlan(state.sole["right"], climbing), state.sole["right"], recovering)
+    expected = nominal if recovering else nominal + 0.05
+    assert ref.com_position[2] == pytest.approx(expected)
+    assert ref.com_velocity[2] == (0.0 if recovering else 0.4)
+

@@ -185,3 +185,23 @@ def test_capture_timed_step_is_the_longest_that_keeps_the_step_within_reach(conf
 
     assert 0.05 < duration < 0.2
     assert reach(duration) <= limit.lateral_max < reach(duration + 0.005)
+
+
+def test_a_push_recovery_from_standing_is_recovering_for_its_first_steps_only(config, robot_model):
+    # gait.recovery_com_height_steps: the reactive step and the stances after its first touchdowns,
+    # with no walking command; never while standing or walking on a command.
+    from stepmpc.messages import VelocityCommand
+
+    supervisor, _, _ = _supervisor_and_state(config, robot_model, [0.0, 0.0, 0.58], [0.0, 0.0, 0.0],
+                                             [0.0, 0.12, 0.0], [0.0, -0.12, 0.0])
+    steps = config.gait.recovery_com_height_steps
+    assert steps >= 1
+    still, walk = VelocityCommand(), VelocityCommand(forward=0.5)
+    assert not supervisor.recovering(still)  # standing
+    supervisor.gait.start_walking("left", 1.0, 0.2)  # the reactive step
+    assert supervisor.recovering(still) and not supervisor.recovering(walk)
+    for _ in range(steps - 1):
+        supervisor.gait.advance(0.3, 1.0, 0.0, want_stop=False)
+    assert supervisor.gait.steps == steps - 1 and supervisor.recovering(still)
+    supervisor.gait.advance(0.3, 1.0, 0.0, want_stop=False)
+    assert not supervisor.recovering(still)
