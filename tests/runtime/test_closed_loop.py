@@ -156,6 +156,23 @@ def test_lmpc_recovers_from_a_20_Ns_sideways_push_standing(config, angle_deg):
     assert np.linalg.norm(result.mean_velocity(3.0, 3.2)) < 0.05
 
 
+def test_lmpc_recovers_from_a_28_Ns_backward_push_standing(config):
+    # The standing backward goal, with the "plan" linearisation (lmpc.linearisation) and the
+    # CoM height capped in the first steps of the recovery (gait.recovery_com_height_cap): without
+    # the cap the CoM climbed 11 cm onto a straight leg in them and the robot fell (seeds 0-2,
+    # either linearisation); with it and "current", too. The CoM still climbs later (0.73 m peak,
+    # seed 0): the estimate's height drifts 6 cm on a straight stance leg (README, push recovery).
+    from stepmpc.config import Config
+
+    config = Config({**config.sections, "lmpc": dataclasses.replace(config.lmpc, linearisation="plan")})
+    result = run(config, pushed("push", 1.0, 28.0, 180.0), 3.2, strategy="lmpc")
+    assert result.fall is None, result.fall
+    assert not result.stats.disarmed_unhealthy
+    assert result.base[:, 0].min() < -0.3  # pushed beyond its feet
+    assert result.controller.gait.mode == "stand"  # and standing again within 2 s of the push's end
+    assert np.linalg.norm(result.mean_velocity(3.0, 3.2)) < 0.05
+
+
 def test_lmpc_survives_the_papers_push_while_walking(config):
     # 28 N s forward at the top of the torso at 6 s, walking at 0.5 m/s (the default scenario's
     # command and push time). Not yet at every moment of the stride: README, push recovery.
