@@ -158,13 +158,15 @@ def test_lmpc_recovers_from_a_20_Ns_sideways_push_standing(config, angle_deg):
 
 def test_lmpc_recovers_from_a_28_Ns_backward_push_standing(config):
     # The standing backward goal, with the "plan" linearisation (lmpc.linearisation) and the
-    # CoM height capped in the first steps of the recovery (gait.recovery_com_height_cap): without
+    # CoM height capped in the first 3 steps of the recovery (gait.recovery_com_height_cap, _steps;
+    # both off by default, README, push recovery): without
     # the cap the CoM climbed 11 cm onto a straight leg in them and the robot fell (seeds 0-2,
     # either linearisation); with it and "current", too. The CoM still climbs later (0.73 m peak,
     # seed 0): the estimate's height drifts 6 cm on a straight stance leg (README, push recovery).
     from stepmpc.config import Config
 
-    config = Config({**config.sections, "lmpc": dataclasses.replace(config.lmpc, linearisation="plan")})
+    config = Config({**config.sections, "lmpc": dataclasses.replace(config.lmpc, linearisation="plan"),
+                     "gait": dataclasses.replace(config.gait, recovery_com_height_steps=3)})
     result = run(config, pushed("push", 1.0, 28.0, 180.0), 3.2, strategy="lmpc")
     assert result.fall is None, result.fall
     assert not result.stats.disarmed_unhealthy

@@ -192,10 +192,12 @@ def test_a_push_recovery_from_standing_is_recovering_for_its_first_steps_only(co
     # with no walking command; never while standing or walking on a command.
     from stepmpc.messages import VelocityCommand
 
+    from stepmpc.config import Config
+
+    steps = 3
+    config = Config({**config.sections, "gait": dataclasses.replace(config.gait, recovery_com_height_steps=steps)})
     supervisor, _, _ = _supervisor_and_state(config, robot_model, [0.0, 0.0, 0.58], [0.0, 0.0, 0.0],
                                              [0.0, 0.12, 0.0], [0.0, -0.12, 0.0])
-    steps = config.gait.recovery_com_height_steps
-    assert steps >= 1
     still, walk = VelocityCommand(), VelocityCommand(forward=0.5)
     assert not supervisor.recovering(still)  # standing
     supervisor.gait.start_walking("left", 1.0, 0.2)  # the reactive step
