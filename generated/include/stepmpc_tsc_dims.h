@@ -1,5 +1,5 @@
 /* Dimensions, layout and settings of the generated TSC (written by `stepmpc codegen`; do not edit).
- * Input hash 9713894df591d001e2df89969db06393a68795273d3aab4bc4668d184abad032. */
+ * Input hash cbfedf104d61615180200b45cdceb0d13a6f787a959fd69afe594a31076f0ed4. */
 #ifndef STEPMPC_TSC_DIMS_H
 #define STEPMPC_TSC_DIMS_H
 

@@ -135,11 +135,33 @@ static int equalities_changed(stepmpc_tsc_workspace *ws) {
     return changed;
 }
 
+/* Give DAQP the filled QP (every part of it is new each tick: H, A, f and the bounds all depend
+ * on the state) with the row flags in s->problem.sense, solve it into ws->z and set ws->exitflag,
+ * iterations, restart and status (`solved` on success); z is zero when it did not solve. The
+ * caller computes the results from z (results_from_z). */
+static int run_daqp(stepmpc_tsc_workspace *ws, solver *s, int solved) {
+    DAQPResult result;
+    int flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
+                               &s->work, &s->problem);
+    if (flag < 0) {  /* refused (P not positive definite, l > u): nothing was solved */
+        ws->exitflag = flag;
+    } else {
+        memset(&result, 0, sizeof result);
+        result.x = ws->z;
+        daqp_solve(&result, &s->work);
+        ws->exitflag = result.exitflag;
+        ws->iterations = result.iter;
+    }
+    ws->restart = ws->exitflag <= 0;
+    ws->status = ws->restart ? STEPMPC_TSC_FAILED : solved;
+    if (ws->status != solved) memset(ws->z, 0, sizeof ws->z);
+    return ws->status;
+}
+
 int stepmpc_tsc_solve(stepmpc_tsc_workspace *ws) {
     solver *s = ws->solver;
-    DAQPResult result;
     double t0 = now_s(), t1;
-    int i, flag;
+    int i;
     memset(ws->z, 0, sizeof ws->z);
     ws->iterations = 0;
     ws->exitflag = 0;
@@ -165,31 +187,16 @@ int stepmpc_tsc_solve(stepmpc_tsc_workspace *ws) {
     } else {
         s->problem.sense = s->work.sense;  /* warm: the active set the last solve ended with */
     }
-    /* Every part of the QP is new each tick (H, A, f and the bounds all depend on the state). */
-    flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
-                           &s->work, &s->problem);
-    if (flag < 0) {  /* refused (P not positive definite, l > u): nothing was solved */
-        ws->exitflag = flag;
-    } else {
-        memset(&result, 0, sizeof result);
-        result.x = ws->z;
-        daqp_solve(&result, &s->work);
-        ws->exitflag = result.exitflag;
-        ws->iterations = result.iter;
-    }
+    run_daqp(ws, s, STEPMPC_TSC_SOLVED);
     ws->solve_time_s = now_s() - t1;
-    ws->restart = ws->exitflag <= 0;
-    ws->status = ws->restart ? STEPMPC_TSC_FAILED : STEPMPC_TSC_SOLVED;
-    if (ws->status != STEPMPC_TSC_SOLVED) memset(ws->z, 0, sizeof ws->z);
     results_from_z(ws);
     return ws->status;
 }
 
 int stepmpc_tsc_solve_relaxed(stepmpc_tsc_workspace *ws) {
     solver *s = ws->solver;
-    DAQPResult result;
     double t0 = now_s();
-    int i, flag;
+    int i;
     if (!s || ws->status != STEPMPC_TSC_FAILED) {
         ws->status = STEPMPC_TSC_FAILED;
         return ws->status;
@@ -205,21 +212,8 @@ int stepmpc_tsc_solve_relaxed(stepmpc_tsc_workspace *ws) {
     s->problem.sense = ws->sense;
     memset(ws->z, 0, sizeof ws->z);
     ws->iterations = 0;
-    flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
-                           &s->work, &s->problem);
-    if (flag < 0) {
-        ws->exitflag = flag;
-    } else {
-        memset(&result, 0, sizeof result);
-        result.x = ws->z;
-        daqp_solve(&result, &s->work);
-        ws->exitflag = result.exitflag;
-        ws->iterations = result.iter;
-    }
+    run_daqp(ws, s, STEPMPC_TSC_SOLVED_RELAXED);
     ws->solve_time_s += now_s() - t0;
-    ws->restart = ws->exitflag <= 0;
-    ws->status = ws->restart ? STEPMPC_TSC_FAILED : STEPMPC_TSC_SOLVED_RELAXED;
-    if (ws->status != STEPMPC_TSC_SOLVED_RELAXED) memset(ws->z, 0, sizeof ws->z);
     results_from_z(ws);
     return ws->status;
 }
