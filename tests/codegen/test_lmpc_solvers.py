@@ -97,11 +97,15 @@ def test_condensed_warm_start_takes_few_active_set_changes(solvers, vectors):
 
 @pytest.mark.parametrize("name", list(TOLERANCES))
 def test_failed_solve_keeps_the_last_plan(name, solvers, problems):
+    """After a solve that is not usable, the solution is the last usable solve's plan in full."""
     lmpc = solvers[name]
     good = lmpc.solve(problems[0], cold_start=True)
     assert good.status.usable, good.status
-    # A terrain plane 1 m above the foot, which no step within delta_c_max reaches.
-    unreachable = dataclasses.replace(problems[1], plane_offset=problems[1].plane_offset + 1.0)
+    # A stance foot moved by 5 cm (a different c_t, so steps anchored at the new parameters would
+    # show) and a terrain plane 1 m above it, which no step within delta_c_max reaches.
+    x_t = problems[1].x_t.copy()
+    x_t[12:14] += 0.05
+    unreachable = dataclasses.replace(problems[1], x_t=x_t, plane_offset=problems[1].plane_offset + 1.0)
     failed = lmpc.solve(unreachable)
     assert failed.status == LmpcStatus.INFEASIBLE, failed.status
     for field in ("x", "u", "step1", "step2", "delta_c_1", "delta_c_2"):
@@ -109,14 +113,19 @@ def test_failed_solve_keeps_the_last_plan(name, solvers, problems):
     assert lmpc.solve(problems[1]).status.usable  # and the next feasible problem solves
 
 
-def test_condensed_cold_start_is_a_fresh_solve(solvers, problems):
-    lmpc = solvers["condensed_daqp"]
-    lmpc.solve(problems[5])
+@pytest.mark.parametrize("name", list(TOLERANCES))
+def test_a_cold_start_solves_the_given_problem(name, solvers, problems):
+    """`solve(params, cold_start=True)` forgets the warm start, not the parameters: it gives the
+    plan of a solve right after a reset."""
+    lmpc = solvers[name]
+    lmpc.solve(problems[5])  # a warm start to forget
     cold = lmpc.solve(problems[9], cold_start=True)
     lmpc.reset()
     fresh = lmpc.solve(problems[9])
-    assert cold.status.usable and cold.iterations == fresh.iterations
-    np.testing.assert_array_equal(cold.u, fresh.u)
+    assert cold.status.usable, cold.status
+    assert cold.iterations == fresh.iterations
+    for field in ("x", "u", "step1", "step2"):
+        np.testing.assert_array_equal(getattr(cold, field), getattr(fresh, field), err_msg=field)
 
 
 def test_an_unknown_solver_is_named(solver):

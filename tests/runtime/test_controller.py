@@ -114,10 +114,10 @@ def test_the_controller_never_imports_pybullet():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-@pytest.mark.parametrize("cap", [0.02, 1.0])
-def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_model, cap):
-    # gait.com_height_cap: a plan climbing 5 cm above the nominal height (after a push, the vault)
-    # is followed up to the cap, and no further up (height, rise rate, upward acceleration).
+def _reference_of_a_climbing_plan(config, robot_model, gait, recovering: bool = False):
+    """The TSC reference `ReferenceBuilder.walking` (settings `gait`) makes, standing on the left
+    foot on flat ground, from a plan whose CoM is 5 cm above the nominal height and climbing
+    (0.4 m/s, 3 m/s^2); with that plan sample and the nominal height (m)."""
     from stepmpc.runtime.gait import GaitPhase
     from stepmpc.runtime.geometry import StanceGeometry
     from stepmpc.runtime.planner import PlanSample
@@ -126,18 +126,26 @@ def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_
     from stepmpc.runtime.terrain import FLAT
     from stepmpc.runtime.tick import Tick
 
-    gait = dataclasses.replace(config.gait, com_height_cap=cap)
     geometry = StanceGeometry.of(robot_model, config.robot.foot)
     builder = ReferenceBuilder(robot_model, geometry, gait)
-    estimator = StateEstimator(robot_model, config.estimator)
-    state = estimator.update(standing_packet(robot_model, 1), {s: True for s in SIDES}, 0.0)
+    state = StateEstimator(robot_model, config.estimator).update(standing_packet(robot_model, 1),
+                                                                 {s: True for s in SIDES}, 0.0)
     nominal = geometry.com_height_over(FLAT, state.com)
     climbing = PlanSample(com=np.array([0.0, 0.0, nominal + 0.05]), com_velocity=np.array([0.1, 0.0, 0.4]),
                           com_acceleration=np.array([0.5, 0.0, 3.0]), torso_rpy=np.zeros(3),
                           torso_angular_velocity=np.zeros(3), wrench=np.array([0.0, 0.0, 320.0, 0.0, 0.0, 0.0]))
     phase = GaitPhase("walk", "left", "right", 0.1, 0.3, {"left": True, "right": False})
     tick = Tick(0.1, 0.002, 1.0, state, VelocityCommand(), 0.0, FLAT)
-    ref = builder.walking(tick, phase, StepPlan(state.sole["right"], climbing), state.sole["right"])
+    ref = builder.walking(tick, phase, StepPlan(state.sole["right"], climbing), state.sole["right"], recovering)
+    return ref, climbing, nominal
+
+
+@pytest.mark.parametrize("cap", [0.02, 1.0])
+def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_model, cap):
+    # gait.com_height_cap: a plan climbing 5 cm above the nominal height (after a push, the vault)
+    # is followed up to the cap, and no further up (height, rise rate, upward acceleration).
+    gait = dataclasses.replace(config.gait, com_height_cap=cap)
+    ref, climbing, nominal = _reference_of_a_climbing_plan(config, robot_model, gait)
     if nominal + 0.05 > nominal + cap:
         assert ref.com_position[2] == pytest.approx(nominal + cap)
         assert ref.com_velocity[2] == 0.0 and ref.com_acceleration[2] == 0.0
@@ -153,26 +161,8 @@ def test_the_tscs_com_height_reference_is_the_plans_up_to_the_cap(config, robot_
 def test_the_recovery_cap_holds_only_while_recovering(config, robot_model, recovering):
     # gait.recovery_com_height_cap (in a push recovery from standing) over com_height_cap (1.0 m:
     # the plan's height): a plan climbing 5 cm is held at the nominal height only while recovering.
-    from stepmpc.runtime.gait import GaitPhase
-    from stepmpc.runtime.geometry import StanceGeometry
-    from stepmpc.runtime.planner import PlanSample
-    from stepmpc.runtime.references import ReferenceBuilder
-    from stepmpc.runtime.strategy import StepPlan
-    from stepmpc.runtime.terrain import FLAT
-    from stepmpc.runtime.tick import Tick
-
     gait = dataclasses.replace(config.gait, com_height_cap=1.0, recovery_com_height_cap=0.0)
-    geometry = StanceGeometry.of(robot_model, config.robot.foot)
-    builder = ReferenceBuilder(robot_model, geometry, gait)
-    state = StateEstimator(robot_model, config.estimator).update(standing_packet(robot_model, 1),
-                                                                 {s: True for s in SIDES}, 0.0)
-    nominal = geometry.com_height_over(FLAT, state.com)
-    climbing = PlanSample(com=np.array([0.0, 0.0, nominal + 0.05]), com_velocity=np.array([0.1, 0.0, 0.4]),
-                          com_acceleration=np.array([0.5, 0.0, 3.0]), torso_rpy=np.zeros(3),
-                          torso_angular_velocity=np.zeros(3), wrench=np.array([0.0, 0.0, 320.0, 0.0, 0.0, 0.0]))
-    phase = GaitPhase("walk", "left", "right", 0.1, 0.3, {"left": True, "right": False})
-    tick = Tick(0.1, 0.002, 1.0, state, VelocityCommand(), 0.0, FLAT)
-    ref = builder.walking(tick, phase, StepPlan(state.sole["right"], climbing), state.sole["right"], recovering)
+    ref, _, nominal = _reference_of_a_climbing_plan(config, robot_model, gait, recovering)
     expected = nominal if recovering else nominal + 0.05
     assert ref.com_position[2] == pytest.approx(expected)
     assert ref.com_velocity[2] == (0.0 if recovering else 0.4)
