@@ -77,6 +77,8 @@ def run_bench_loop(args) -> int:
     import platform
     import tempfile
 
+    from stepmpc.session_log import read_log
+
     from .session import run_session
 
     if not args.seconds > 0:
@@ -86,8 +88,10 @@ def run_bench_loop(args) -> int:
     with tempfile.TemporaryDirectory() as out:
         summary = run_session(args.scenario, args.controller, out_dir=Path(out), duration=args.seconds,
                               config_dir=args.config, plots=False, progress=None)
+        loop = read_log(Path(out) / "emulator.npz").meta.get("lockstep_loop")  # overlapped or serial
     print_json({
-        "scenario": args.scenario, "controller": args.controller, "simulated_s": summary["duration_s"],
+        "scenario": args.scenario, "controller": args.controller, "lockstep_loop": loop,
+        "simulated_s": summary["duration_s"],
         "survived": summary["survived"], "realtime_factor": summary["realtime_factor"],
         "runtime_tick_us": summary["runtime_tick_us"], "tsc_us": summary["tsc_us"],
         "lmpc_solve_us": summary["lmpc_solve_us"], "tick_rate_hz": hardware.tick_rate,

@@ -4,7 +4,8 @@ Format: a NumPy `.npz` archive (read with `numpy.load`, or `read_log` below), wr
 deterministically (fixed zip timestamps, fixed member order), so two lockstep runs with the same
 seed give byte-identical files. Members:
 
-    meta                 JSON text: scenario, seed, timing mode, state source ("sensors" or
+    meta                 JSON text: scenario, seed, timing mode (lockstep: also its loop, "overlapped"
+                         or "serial", stepmpc.sim.node), state source ("sensors" or
                          "oracle"), schema version, tick and physics rates, the outcome
     sensor/FIELD         one row per published SensorPacket (fields of stepmpc.messages.SensorPacket)
     command/FIELD        one row per accepted JointCommand, plus command/arrival_tick

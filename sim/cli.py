@@ -91,7 +91,8 @@ def run_sim(args) -> int:
     try:
         if args.live:
             live.start((args.listen or config.hardware.link.listen)[0])
-        print(f"stepmpc sim: scenario {scenario.name}, {'realtime' if args.realtime else 'lockstep'}, seed "
+        timing = "realtime" if args.realtime else f"lockstep ({node.recorder.meta['lockstep_loop']} loop)"
+        print(f"stepmpc sim: scenario {scenario.name}, {timing}, seed "
               f"{args.seed}, state source for the controller: {'oracle + sensors' if args.oracle else 'sensors only'}; "
               f"waiting for an arm request on {node.keys.arm}", flush=True)
         outcome = node.run(args.duration)

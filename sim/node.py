@@ -16,11 +16,32 @@ the outcome's `refusals`) and logged (fault/*), never applied.
 Until the first arm request the robot is held at tick 0 (as on a gantry) and packet 0 is
 re-published every 50 ms so a late subscriber still gets it. Then:
 
-- lockstep: tick n is simulated once a command with seq >= n has arrived, or after
+- lockstep: packet n + 1 goes out once a command with seq >= n has arrived, or after
   `lockstep_timeout` (counted as a deadline miss, and the armed drives damp at once: the
   controller is silent); while waiting, packet n is re-published every 50 ms. When nothing has
   come from the controller for `controller_grace` after that, the run ends ("controller gone")
-  and the log is written. A run is deterministic for a given seed.
+  and the log is written. A run is deterministic for a given seed. Two loops
+  (`HardwareConfig.overlaps`: `[hardware] lockstep_overlap`, where exact):
+  - overlapped (the default): tick n's physics runs right after packet n goes out, while the
+    runtime computes command n, as in realtime; what answers packet n (its commands and arm
+    requests) is taken once tick n is simulated, as arriving at tick n. The rule: everything
+    that answers packet n acts from tick n + 1 at the earliest, as a robot's drivers take what
+    came during a tick at the next one: a command from tick n + latency_ticks (as in the serial
+    loop), an arm, re-arm or disarm request from tick n + 1, the lockstep timeout's damping
+    from tick n + 1 (tick n ran with the drives as they were), and tick n's watchdog counts the
+    silence up to the commands answering packet n - 1. Packet n + 1 reports the drives' mode
+    as it goes out, after what answered packet n (in either loop: the mode tick n + 1 starts
+    in), so a re-arm answering packet n shows in packet n + 1 as in the serial loop, and the
+    runtime re-arms once. An end found while waiting (interrupted, controller gone) comes after
+    tick n: its packet and telemetry are logged, and go out. Only while latency_ticks -
+    latency_jitter_ticks >= 1: then no command can act in the tick of the packet it answers,
+    and for the commands (every one in time, no re-arm, no lockstep timeout) the physics and
+    the log are byte-identical to the serial loop's but for the meta's `lockstep_loop`; an arm
+    request's row keeps its `arrival_tick` (the newest packet out when it came), its event the
+    tick it acted from.
+  - serial (`lockstep_overlap = false`, or a latency that can be 0): the emulator waits for
+    the answer to packet n, takes it (an arm request acts at once, at tick n), then simulates
+    tick n and sends packet n + 1: a tick is the emulator's and the runtime's time in turn.
 - realtime: packet n goes out at wall time n / tick_rate after arming, and tick n's physics is
   simulated right after it (packet n + 1 then waits for its wall time). A command arriving
   before packet n + 1 goes out arrives at tick n; no command answering packet n by then is a
@@ -96,6 +117,7 @@ class EmulatorNode:
             "scenario": emulator.scenario.name, "seed": emulator.seed,
             "terrain": asdict(emulator.scenario.terrain),
             "timing": "lockstep" if lockstep else "realtime", "state_source": "oracle" if oracle else "sensors",
+            **({"lockstep_loop": "overlapped" if emulator.hw.overlaps else "serial"} if lockstep else {}),
             "schema_version": SCHEMA_VERSION, "robot_id": self.robot_id, "tick_rate": emulator.hw.tick_rate,
             "physics_rate": emulator.hw.physics_rate, "latency_ticks": emulator.hw.latency_ticks,
             "rotor_inertia": emulator.hw.rotor_inertia,
@@ -130,9 +152,9 @@ class EmulatorNode:
         return arrivals
 
     def _handle(self, arrivals: list[tuple[type, bytes]]) -> list[JointCommand]:
-        """Decode and handle `arrivals` in order: a malformed one is refused and logged, an arm
-        request acts at once; returns the joint commands."""
-        em = self.emulator
+        """Decode and handle `arrivals` in order: a malformed one is refused and logged (at the
+        tick it arrived at: the newest packet out), an arm request acts at once (from the next
+        tick simulated); returns the joint commands."""
         commands = []
         for kind, data in arrivals:
             try:
@@ -142,11 +164,13 @@ class EmulatorNode:
                     "decode", f"{type(err).__name__}: {err}")
                 with self.counters.lock:
                     self.counters.rejected += 1
-                self.recorder.fault(em.seq, reason, detail)
+                self.recorder.fault(self._published_seq, reason, detail)
                 continue
             self._last_heard = time.perf_counter()
             if isinstance(msg, ArmRequest):
-                self.recorder.record("arm", msg, arrival_tick=em.seq)  # every request, refused ones too
+                # Every request, refused ones too, at the tick it arrived at (the newest packet
+                # out); its event below at the tick it acts from (the overlapped loop: the next).
+                self.recorder.record("arm", msg, arrival_tick=self._published_seq)
                 self._arm_request(msg)
             else:
                 commands.append(msg)
@@ -170,7 +194,7 @@ class EmulatorNode:
             self.recorder.event(em.seq, em.time, "disarmed")
         else:  # never guess: an unknown action once disarmed the drives and the robot fell
             self.counters.refused_arm += 1
-            self.recorder.fault(em.seq, "arm_action", f"arm request {request.seq}: unknown action {request.action}")
+            self.recorder.fault(self._published_seq, "arm_action", f"arm request {request.seq}: unknown action {request.action}")
 
     # -------------------------------------------------------------- outbound
     def _status(self) -> EmulatorStatus:
@@ -278,7 +302,7 @@ class EmulatorNode:
                 fresh = fresh or command.seq >= tick
                 answered = answered or command.seq == awaited
             else:
-                self.recorder.fault(em.seq, reason, f"command {command.seq} arriving at tick {tick} refused")
+                self.recorder.fault(self._published_seq, reason, f"command {command.seq} arriving at tick {tick} refused")
         # The answer is in when the drivers took it, or when the link's faults lost it (it will not
         # come again); a refused one (a forged command naming the packet) is not the answer.
         lost = any(c.seq == awaited for c in commands) and not any(c.seq == awaited for c in through)
@@ -340,7 +364,8 @@ class EmulatorNode:
         period = em.hw.tick_period
         trips = 0
         pushes = {p.start: p for p in em.scenario.pushes}
-        end = "duration"
+        overlap = em.hw.overlaps
+        end, ending = "duration", None
         while em.seq < n_ticks:
             if self._stop_requested:
                 end = "interrupted"
@@ -349,21 +374,24 @@ class EmulatorNode:
                 if abs(em.time - t0) < 0.5 * period:
                     self.recorder.event(em.seq, em.time, f"push {push.force} N for {push.duration} s on {push.link}")
             if self.lockstep:
+                # Overlapped: tick n first (it needs nothing of command n), then the wait for
+                # command n; serial: the wait, then the tick (module text).
+                if overlap:
+                    packet = em.tick()
                 fresh = self._await_command(fresh)
-                if self._stop_requested:
-                    end = "interrupted"
+                ending = self._lockstep_ending()
+                if ending is not None and not overlap:
+                    end = ending
                     break
-                if not self._answer_in and self._controller_gone():
-                    self.recorder.event(em.seq, em.time, f"controller gone: nothing for {em.hw.lockstep_timeout} s "
-                                                         f"+ controller_grace {em.hw.controller_grace} s")
-                    end = "controller gone"
-                    break
-                if not self._answer_in and em.drive_mode == DriveMode.ARMED:  # silent for lockstep_timeout: damp now
-                    em.damp()
+                if ending is None and not self._answer_in and em.drive_mode == DriveMode.ARMED:
+                    em.damp()  # silent for lockstep_timeout: damp now (overlapped: from the next tick)
                     trips = em.watchdog_trips
                     self.recorder.event(em.seq, em.time, f"lockstep: no command within {em.hw.lockstep_timeout} s, "
                                                          "drives in damping")
-                packet = em.tick()
+                if overlap:  # the mode the drives tick on next, after what answered packet n (module text)
+                    packet.drive_mode = int(em.drive_mode)
+                else:
+                    packet = em.tick()
                 self._publish_packet(packet)
             else:
                 # Realtime: tick n's physics runs as soon as packet n is out (the command it needs,
@@ -392,7 +420,22 @@ class EmulatorNode:
                 self.recorder.event(em.seq, em.time, f"fall: {em.fall.reason}")
                 end = "fall"
                 break
+            if ending is not None:  # overlapped: found while waiting, after tick n was simulated
+                end = ending
+                break
         return end
+
+    def _lockstep_ending(self) -> str | None:
+        """Lockstep, once the wait for the answer is over: how the run ends now, if it does
+        ("interrupted", "controller gone", with its event), else None."""
+        em = self.emulator
+        if self._stop_requested:
+            return "interrupted"
+        if not self._answer_in and self._controller_gone():
+            self.recorder.event(em.seq, em.time, f"controller gone: nothing for {em.hw.lockstep_timeout} s "
+                                                 f"+ controller_grace {em.hw.controller_grace} s")
+            return "controller gone"
+        return None
 
     def _finish(self, end: str) -> dict:
         em = self.emulator

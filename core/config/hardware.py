@@ -164,6 +164,8 @@ class HardwareConfig:
     lockstep_timeout: float = field(metadata=check(gt=0.0, unit="s", doc="lockstep: wait this long for a command"))
     controller_grace: float = field(metadata=check(
         ge=0.0, le=600.0, unit="s", doc="lockstep: a silent controller's drives damped, end the run after this long"))
+    lockstep_overlap: bool = field(metadata=check(
+        doc="lockstep: simulate tick n while the runtime computes command n, where exact (`overlaps`)"))
     rotor_inertia: Literal["none", "foot_link", "all_links"] = field(
         metadata=check(doc="how the reflected rotor inertia enters PyBullet (see sim/rotor.py)"))
     encoder: EncoderNoise
@@ -173,6 +175,14 @@ class HardwareConfig:
     link: Link
     realtime: Realtime
     faults: Faults = field(default_factory=Faults)
+
+    @property
+    def overlaps(self) -> bool:
+        """Whether a lockstep run simulates tick n while the runtime computes command n
+        (`lockstep_overlap`): only where that is exact, where no command can act in the tick of
+        the packet it answers (a latency of at least one tick, jitter included:
+        latency_ticks - latency_jitter_ticks >= 1); else the serial loop (stepmpc.sim.node)."""
+        return self.lockstep_overlap and self.latency_ticks - self.faults.latency_jitter_ticks >= 1
 
     @property
     def physics_steps_per_tick(self) -> int:

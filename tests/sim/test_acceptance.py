@@ -93,9 +93,10 @@ def test_hostile_frames_are_refused_counted_logged_and_never_applied(tmp_path, c
                                                                              "invalid", "arm_action"))
 
 
+@pytest.mark.parametrize("overlap", [True, False], ids=["overlapped", "serial"])
 def test_a_vanished_lockstep_controller_damps_at_once_then_ends_the_run_with_its_log(tmp_path, config_copy,
-                                                                                    sim_process):
-    hardware = {"lockstep_timeout": 0.05, "controller_grace": 0.3}
+                                                                                    sim_process, overlap):
+    hardware = {"lockstep_timeout": 0.05, "controller_grace": 0.3, "lockstep_overlap": overlap}
     sim = sim_process(config_copy({"hardware.toml": hardware}).directory, "stand", "--duration", "600",
                       "--log", str(tmp_path / "g.npz"))
     packet = sim.client.next_packet(timeout=30.0)
@@ -106,7 +107,13 @@ def test_a_vanished_lockstep_controller_damps_at_once_then_ends_the_run_with_its
     log = read_log(tmp_path / "g.npz")
     events = log["event"]["text"].tolist()
     damped = next(i for i, text in enumerate(events) if text.startswith("lockstep: no command"))
-    assert log["event"]["tick"][damped] == 30 and events[-2].startswith("controller gone")
+    # Serial, tick 30 waits for its command and runs damped; overlapped it ran before the wait,
+    # and the damping acts from tick 31. Either way packet 31, out after the wait, says damping.
+    assert log["event"]["tick"][damped] == 30 + overlap and events[-2].startswith("controller gone")
+    sensor = log["sensor"]
+    assert sensor["drive_mode"][sensor["seq"] == 31].tolist() == [DriveMode.DAMPING]
+    assert sensor["drive_mode"][sensor["seq"] == 30].tolist() == [DriveMode.ARMED]
+    assert log.meta["lockstep_loop"] == ("overlapped" if overlap else "serial")
     status = log["status"]
     assert status["drive_mode"][-1] == DriveMode.DAMPING
     # Misses go on being counted in damping: one per lockstep timeout from the damping to the end.
