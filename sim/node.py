@@ -194,7 +194,8 @@ class EmulatorNode:
             self.recorder.event(em.seq, em.time, "disarmed")
         else:  # never guess: an unknown action once disarmed the drives and the robot fell
             self.counters.refused_arm += 1
-            self.recorder.fault(self._published_seq, "arm_action", f"arm request {request.seq}: unknown action {request.action}")
+            self.recorder.fault(self._published_seq, "arm_action",
+                                f"arm request {request.seq}: unknown action {request.action}")
 
     # -------------------------------------------------------------- outbound
     def _status(self) -> EmulatorStatus:
@@ -302,7 +303,8 @@ class EmulatorNode:
                 fresh = fresh or command.seq >= tick
                 answered = answered or command.seq == awaited
             else:
-                self.recorder.fault(self._published_seq, reason, f"command {command.seq} arriving at tick {tick} refused")
+                self.recorder.fault(self._published_seq, reason,
+                                    f"command {command.seq} arriving at tick {tick} refused")
         # The answer is in when the drivers took it, or when the link's faults lost it (it will not
         # come again); a refused one (a forged command naming the packet) is not the answer.
         lost = any(c.seq == awaited for c in commands) and not any(c.seq == awaited for c in through)
