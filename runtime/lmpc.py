@@ -3,8 +3,10 @@
     solver = LmpcSolver(library_path)     # loads the .so that `stepmpc build` built
     solution = solver.solve(params)       # LmpcParameters -> LmpcSolution, every control tick
 
-Buffers are bound once: `solve` packs the parameters straight into the C workspace, makes one
-foreign call to fill and solve, and copies the solution out of pre-bound arrays. Bad parameters
+Buffers are bound once: `solve` packs the parameters straight into the C workspace (`load`), makes
+one foreign call to fill and solve (`run`: ctypes releases the interpreter lock for it), and copies
+the solution out of pre-bound arrays (`solution`); the LMPC worker thread runs only the foreign
+call and leaves the two others to the controller's thread (`lmpc_worker`). Bad parameters
 (wrong shape, NaN, eta not 0/1 or with more than two steps, ...) raise ValueError naming the
 parameter before anything reaches C. The library has two solvers of the same QP (`solver`: "osqp",
 ADMM on the sparse QP; "condensed_daqp", the states condensed out and the dense QP solved exactly
@@ -85,15 +87,37 @@ class LmpcSolver:
     def solve(self, params: LmpcParameters, cold_start: bool = False) -> LmpcSolution:
         """Fill and solve the QP for `params` (after forgetting the warm start if `cold_start`);
         ValueError naming the parameter if it is bad."""
+        self.load(params, cold_start)
+        self.run()
+        return self.solution()
+
+    def load(self, params: LmpcParameters, cold_start: bool = False) -> None:
+        """Pack `params` into the C workspace for `run` (after forgetting the warm start if
+        `cold_start`); ValueError naming the parameter if it is bad."""
         if cold_start:  # before packing: the C init clears the whole workspace, parameters included
             self.reset()
         params.pack(self.horizon, out=self._p)
-        return self._run()
+
+    def run(self) -> None:
+        """Fill and solve the QP of the loaded parameters: one foreign call, the interpreter lock
+        released throughout (ctypes); `solution()` has the outcome."""
+        self._solve()
+
+    def solution(self) -> LmpcSolution:
+        """The last `run`'s outcome, copied out of the workspace."""
+        self._get_info()
+        self._get_solution()
+        info = self._info
+        return LmpcSolution(
+            status=LmpcStatus(int(info[0])), iterations=int(info[1]), solve_time_s=float(info[5] + info[6]),
+            objective=float(info[2]), x=self._x.copy(), u=self._u.copy(), step1=self._steps[0].copy(),
+            step2=self._steps[1].copy(), delta_c_1=self._steps[2].copy(), delta_c_2=self._steps[3].copy())
 
     def solve_vector(self, p: np.ndarray) -> LmpcSolution:
         """As `solve`, from a packed parameter vector (stepmpc.lmpc_abi order)."""
         self._load_vector(p)
-        return self._run()
+        self.run()
+        return self.solution()
 
     def qp_data(self, p: np.ndarray) -> dict[str, np.ndarray]:
         """The QP data (P_x upper-triangular nonzeros, q, A_x nonzeros, l, u; OSQP's CSC order)
@@ -141,13 +165,3 @@ class LmpcSolver:
             raise ValueError(f"LMPC parameter {', '.join(names)}: not finite")
         check_parameter_ranges(p, blocks)
         self._p[:] = p
-
-    def _run(self) -> LmpcSolution:
-        self._solve()
-        self._get_info()
-        self._get_solution()
-        info = self._info
-        return LmpcSolution(
-            status=LmpcStatus(int(info[0])), iterations=int(info[1]), solve_time_s=float(info[5] + info[6]),
-            objective=float(info[2]), x=self._x.copy(), u=self._u.copy(), step1=self._steps[0].copy(),
-            step2=self._steps[1].copy(), delta_c_1=self._steps[2].copy(), delta_c_2=self._steps[3].copy())

@@ -95,8 +95,6 @@ class LmpcStepping:
         if self._worker is not None:
             finished = self._worker.poll()
             if finished is not None:
-                if finished.error is not None:
-                    raise finished.error  # bad parameters: a bug, as in the synchronous solve
                 state_time, stance, sequence = finished.tag
                 self.counters.lmpc_solve_us.append(finished.solve_us)
                 self.counters.lmpc_solve_at.append(state_time)

@@ -4,13 +4,24 @@ On the robot the LMPC runs next to the 500 Hz task-space loop, and its plan arri
 milliseconds after the state it started from (Ding et al. 2022, sec. III). `PlanWorker` gives the
 runtime the same shape for realtime sessions: `submit` hands the idle worker a problem, `poll`
 returns each finished solve once, on the controller's thread, which adopts it as the plan from the
-state's time (the TSC then samples it further along). The generated C is called through ctypes,
-which releases the GIL, so the solve runs in parallel with the tick's Python. In lockstep the
-controller solves inside the tick instead: runs stay deterministic.
+state's time (the TSC then samples it further along). In lockstep the controller solves inside the
+tick instead: runs stay deterministic.
+
+The worker thread holds the interpreter lock (GIL) as little as it can, because while it holds it
+the tick cannot run its Python. It runs only the generated C's fill and solve (`LmpcSolver.run`),
+one ctypes call, which releases the lock throughout; the parameters are packed into the C
+workspace by `submit` and the plan is copied out of it by `poll`, both on the controller's thread.
+Its Python is waking up and going back to sleep (`queue.SimpleQueue`, whose waits are in C)
+around that call: a few microseconds, twice a solve, each taken when the tick releases the lock
+(in its own foreign calls, or after the interpreter's switch interval) and given back before
+the tick's foreign call returns, most of the time. The same packing, the same C call and the same
+copies as `LmpcSolver.solve`: a solve on the worker gives the same plan, bit for bit, as the same
+solve inside the tick.
 """
 
 from __future__ import annotations
 
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -24,25 +35,27 @@ from .lmpc import LmpcSolver
 @dataclass(frozen=True)
 class FinishedSolve:
     """A solve handed back by the worker: its problem, the caller's tag for it (e.g. the state's
-    time and stance), the solution (None if the solver raised `error`) and its wall time (us)."""
+    time and stance), the solution and `solve_us`, its wall time from the submit until the worker
+    had the interpreter lock back after the C call (us: the plan's delay, the worker's wake-up
+    and its waits for the lock included)."""
 
     params: LmpcParameters
     tag: Any
-    solution: LmpcSolution | None
-    error: Exception | None
+    solution: LmpcSolution
     solve_us: float
 
 
 class PlanWorker:
     """One background thread owning `solver` while it runs: the caller must not use the solver
-    itself between `submit` and the matching `poll`."""
+    itself between `submit` and the matching `poll`. `submit`, `poll`, `idle` and `close` are
+    for one thread, the controller's."""
 
     def __init__(self, solver: LmpcSolver):
         self._solver = solver
-        self._lock = threading.Lock()
-        self._wake = threading.Event()
-        self._request: tuple[LmpcParameters, Any, bool] | None = None
-        self._finished: FinishedSolve | None = None
+        self._requests: queue.SimpleQueue[bool] = queue.SimpleQueue()  # True: solve what is loaded; False: stop
+        self._returned: queue.SimpleQueue[int] = queue.SimpleQueue()  # when each solve returned (perf_counter_ns)
+        # The solve submitted and not yet polled: its problem, tag and submit instant (perf_counter_ns).
+        self._pending: tuple[LmpcParameters, Any, int] | None = None
         self._closed = False
         self._thread = threading.Thread(target=self._serve, name="stepmpc-lmpc", daemon=True)
         self._thread.start()
@@ -50,49 +63,37 @@ class PlanWorker:
     @property
     def idle(self) -> bool:
         """No solve running and none waiting to be polled."""
-        with self._lock:
-            return self._request is None and self._finished is None
+        return self._pending is None
 
     def submit(self, params: LmpcParameters, tag: Any, cold_start: bool = False) -> bool:
         """Start solving `params` (cold: see `LmpcSolver.solve`) if idle; False (and nothing
-        done) otherwise."""
-        with self._lock:
-            if self._closed or self._request is not None or self._finished is not None:
-                return False
-            self._request = (params, tag, cold_start)
-        self._wake.set()
+        done) otherwise. Bad parameters raise ValueError here, as `LmpcSolver.solve` does, and
+        nothing is submitted."""
+        if self._closed or self._pending is not None:
+            return False
+        self._solver.load(params, cold_start)
+        self._pending = (params, tag, time.perf_counter_ns())
+        self._requests.put(True)
         return True
 
     def poll(self) -> FinishedSolve | None:
         """The finished solve, once; None while it runs or when nothing was submitted."""
-        with self._lock:
-            finished, self._finished = self._finished, None
-        return finished
+        if self._pending is None or self._returned.empty():
+            return None
+        returned_ns = self._returned.get()
+        params, tag, submitted_ns = self._pending
+        self._pending = None
+        return FinishedSolve(params, tag, self._solver.solution(), (returned_ns - submitted_ns) * 1e-3)
 
     def close(self) -> None:
         """Stop the thread (after the solve in progress, if any)."""
-        with self._lock:
-            self._closed = True
-        self._wake.set()
+        self._closed = True
+        self._requests.put(False)
         self._thread.join(timeout=1.0)
 
     def _serve(self) -> None:
-        while True:
-            self._wake.wait()
-            self._wake.clear()
-            with self._lock:
-                if self._closed:
-                    return
-                request = self._request
-            if request is None:
-                continue
-            params, tag, cold_start = request
-            start = time.perf_counter_ns()
-            solution, error = None, None
-            try:
-                solution = self._solver.solve(params, cold_start)
-            except Exception as exc:  # handed to the controller's thread, which counts it
-                error = exc
-            finished = FinishedSolve(params, tag, solution, error, (time.perf_counter_ns() - start) * 1e-3)
-            with self._lock:
-                self._request, self._finished = None, finished
+        # Nothing here but the waits, the C call and the instant it returned (module text).
+        run, requests, returned = self._solver.run, self._requests, self._returned
+        while requests.get():
+            run()
+            returned.put(time.perf_counter_ns())

@@ -145,18 +145,27 @@ def test_the_worker_thread_solves_the_plan_the_tick_would(planner, robot_model):
     try:
         assert worker.idle and worker.poll() is None
         assert worker.submit(params, tag=(1.0, "right"))
-        assert not worker.submit(params, tag="second")  # one solve at a time, the first kept
+        assert not worker.idle and not worker.submit(params, tag="second")  # one solve at a time, the first kept
         finished = _wait_for(worker)
         assert worker.poll() is None and worker.idle  # handed back once
-        assert finished.tag == (1.0, "right") and finished.error is None and finished.solve_us > 0
+        assert finished.tag == (1.0, "right") and finished.params is params and finished.solve_us > 0
         # Two solves of one problem, from different warm starts, agree to the solver's accuracy (OSQP
         # at eps 1e-5, config/lmpc.toml): about 5e-4 m/s here, in the planned CoM velocity.
         np.testing.assert_allclose(finished.solution.x, inline.x, atol=2e-3)
         np.testing.assert_allclose(finished.solution.step1, inline.step1, atol=2e-3)
-        # A bad problem is handed back as its error, not lost in the thread.
+        # From the same (cold) start, the worker's solve is the tick's, bit for bit.
+        cold = planner.solver.solve(params, cold_start=True)
+        assert worker.submit(params, tag=None, cold_start=True)
+        on_worker = _wait_for(worker).solution
+        for name in ("x", "u", "step1", "step2", "delta_c_1", "delta_c_2"):
+            np.testing.assert_array_equal(getattr(on_worker, name), getattr(cold, name))
+        assert (on_worker.status, on_worker.iterations, on_worker.objective) == (cold.status, cold.iterations,
+                                                                                 cold.objective)
+        # A bad problem raises in the caller's thread, as the solve in the tick does, and is not submitted.
         params.x_t[0] = np.nan
-        assert worker.submit(params, tag=None)
-        assert isinstance(_wait_for(worker).error, ValueError)
+        with pytest.raises(ValueError, match="x_t"):
+            worker.submit(params, tag=None)
+        assert worker.idle and worker.poll() is None
     finally:
         worker.close()
     assert not worker.submit(problem(planner, robot_model), tag=None)  # closed
