@@ -2,10 +2,11 @@
 against the in-process emulator (`InProcessHardware`: the real `RuntimeNode`, its arming and
 health checks included, without the Zenoh link).
 
-Reports, in microseconds, the whole `Controller.step` (estimator, gait, planner, TSC), the TSC QP
-(kinematics, matrices and the solver) and the LMPC solve, as median / 99th percentile / max, plus
-the closed loop's outcome (fall, mean velocity), and `cpus`, the CPUs the process may run on
-(`taskset`). Timings are wall-clock on this machine.
+Reports, in microseconds, the whole `Controller.step` (estimator, gait, planner, TSC: what the
+tick's command waits for), `after_step` (`Controller.after_step`: the tick's work once its command
+is out), the TSC QP (kinematics, matrices and the solver) and the LMPC solve, as median / 99th
+percentile / max, plus the closed loop's outcome (fall, mean velocity), and `cpus`, the CPUs the
+process may run on (`taskset`). Timings are wall-clock on this machine.
 
 With the LMPC the same walk runs twice, one configuration after the other:
 - `lockstep`: the LMPC solves inside the tick that re-plans (every `lmpc_period` and at each
@@ -13,14 +14,18 @@ With the LMPC the same walk runs twice, one configuration after the other:
   carry the solve; `controller_step_without_lmpc` is the step over the other ticks, the tick's own
   compute.
 - `lmpc_thread`: the realtime runtime's configuration (`stepmpc session --realtime`): the LMPC on
-  its worker thread (`runtime.lmpc_worker`), and the realtime process's interpreter switch interval
-  and garbage collection between ticks (`[hardware.realtime]`; on the normal scheduler: the
-  emulator's physics runs in the tick's thread here, and a FIFO tick thread that never sleeps would
-  starve the worker). No tick waits for a solve; whether the worker takes the tick's CPU or
-  interpreter shows in `controller_step_during_solve` (the ticks that overlap a solve) against
-  `controller_step_outside_solve`; `lmpc` is a solve's wall time on the worker (its Python,
-  packing the parameters and copying the plan out, and its waits for the interpreter lock and the
-  CPU included).
+  its worker thread (`runtime.lmpc_worker`; the re-planning tick's problem is built and packed in
+  its `after_step`), and the realtime process's interpreter switch interval and garbage collection
+  between ticks (`[hardware.realtime]`; on the normal scheduler: the emulator's physics runs in
+  the tick's thread here, and a FIFO tick thread that never sleeps would starve the worker). No
+  tick waits for a solve; whether the worker takes the tick's CPU or interpreter shows in
+  `controller_step_during_solve` (the ticks that overlap a solve) against
+  `controller_step_outside_solve`; `lmpc` is a solve's wall time from the submit until the worker
+  has the interpreter lock back after the C call (the plan's delay: its wake-up and waits for the
+  lock and the CPU included).
+`lmpc_c` is the C's own fill and solve time of each solve (its clock), in both: a solve slowed
+by the tick beside it on the other CPU would show there. `realtime_tick` repeats the median and
+p99 of the realtime configuration's figures: issue 12's goal is about its `controller_step`.
 """
 
 from __future__ import annotations
@@ -97,7 +102,8 @@ def _closed_loop(config, scenario: str, seconds: float, strategy: str, lmpc_thre
         sys.setswitchinterval(switch_interval)
     counters = node.controller.counters
     tick_us = np.asarray(stats.tick_us)
-    report = {"lmpc_thread": lmpc_thread, "seconds": round(emulator.time, 3), "controller_step": _stats(tick_us)}
+    report = {"lmpc_thread": lmpc_thread, "seconds": round(emulator.time, 3), "controller_step": _stats(tick_us),
+              "after_step": _stats(stats.after_step_us)}
     if lmpc_thread:
         # a solve's state time is the hardware time of the packet whose tick submitted it
         tick_of_packet = {t: i for i, t in enumerate(hardware.packet_times[:len(tick_us)])}
@@ -112,7 +118,7 @@ def _closed_loop(config, scenario: str, seconds: float, strategy: str, lmpc_thre
             [us for us, t in zip(tick_us, hardware.packet_times) if t not in solved_in_tick])
     velocity = (end.base_position - start_base)[:2] / max(emulator.time, 1e-9)
     report.update({
-        "tsc": _stats(counters.tsc_us), "lmpc": _stats(counters.lmpc_solve_us),
+        "tsc": _stats(counters.tsc_us), "lmpc": _stats(counters.lmpc_solve_us), "lmpc_c": _stats(counters.lmpc_c_us),
         "qp_failures": counters.qp_failures, "qp_relaxed": counters.qp_relaxed, "lmpc_failures": counters.lmpc_failures,
         "touchdowns": counters.touchdowns, "fall": None if emulator.fall is None else emulator.fall.reason,
         "disarmed_unhealthy": stats.disarmed_unhealthy, "rearms": stats.rearms,
@@ -127,5 +133,9 @@ def run(config, scenario: str, seconds: float, strategy: str) -> dict:
               "tick_period_us": round(1e6 * config.hardware.tick_period, 1),
               "lockstep": _closed_loop(config, scenario, seconds, strategy, lmpc_thread=False)}
     if strategy == "lmpc":
-        report["lmpc_thread"] = _closed_loop(config, scenario, seconds, strategy, lmpc_thread=True)
+        realtime = report["lmpc_thread"] = _closed_loop(config, scenario, seconds, strategy, lmpc_thread=True)
+        report["realtime_tick"] = {
+            name: {key: realtime[figure].get(key) for key in ("median_us", "p99_us")}
+            for name, figure in (("controller_step", "controller_step"), ("during_solve", "controller_step_during_solve"),
+                                 ("outside_solve", "controller_step_outside_solve"), ("after_step", "after_step"))}
     return report

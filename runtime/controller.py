@@ -128,6 +128,7 @@ class Controller:
 
     def step(self, sensor: SensorPacket, command: VelocityCommand) -> JointCommand:
         """One control tick: the joint command answering `sensor` under velocity `command`."""
+        self.stepping.after_step()  # the last tick's, if its caller did not run it (the estimator's: in update)
         if not self._acceptable(sensor):
             self.counters.rejected_packets += 1
             return self._last_command if self._last_command is not None else self._hold(sensor.seq)
@@ -167,8 +168,10 @@ class Controller:
 
     def after_step(self) -> None:
         """The tick's work that its command does not wait for, for the caller to run once the
-        command is out (the node does): the estimator's covariance update. `step` first runs
-        whatever of it is left, so calling this is optional and changes no result."""
+        command is out (the node does): the LMPC's re-plan on the worker thread (built and handed
+        over, `lmpc_stepping`) and the estimator's covariance update. `step` first runs whatever of
+        it is left, so calling this is optional and changes no result."""
+        self.stepping.after_step()
         self.estimator.complete()
 
     def _hold(self, seq: int) -> JointCommand:

@@ -16,6 +16,7 @@ class ControllerCounters:
     touchdowns: int = 0
     tsc_us: list[float] = field(default_factory=list)
     lmpc_solve_us: list[float] = field(default_factory=list)
+    lmpc_c_us: list[float] = field(default_factory=list)  # each solve's fill and solve inside the C (its own clock)
     # The hardware time (s) of the state each LMPC solve started from: in lockstep, of the tick
     # the solve ran in; with the worker thread, the solve ran beside the ticks after it.
     lmpc_solve_at: list[float] = field(default_factory=list)

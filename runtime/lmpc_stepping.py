@@ -6,6 +6,12 @@ stance the capture-point step (unbounded) stands in, and it is always the footst
 first nominal step. The plan's step is clamped to the stride limit: the SRB model knows no legs.
 A new walking sequence forgets the plan (the next one linearises about the weight and starts
 cold) and drops a solve still running for the sequence that ended. Units SI; world frame.
+
+On the worker thread, the tick that re-plans only decides to: the problem is built from that
+tick's state and handed to the worker in `after_step`, once the tick's command is out (its
+command samples the current plan either way, and the new one is adopted at a later tick); a
+caller that never calls `after_step` gets it at the start of the next tick's
+`Controller.step` first, from the same state: the same problem either way.
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ import time
 import numpy as np
 
 from stepmpc.config.gait import GaitConfig
-from stepmpc.lmpc_abi import LmpcSolution
+from stepmpc.lmpc_abi import LmpcParameters, LmpcSolution
 from stepmpc.model import GRAVITY, yaw_of
 
 from .counters import ControllerCounters
@@ -46,6 +52,9 @@ class LmpcStepping:
         self._walk_sequence = 0  # counts walking sequences: a plan solved for an ended one is dropped
         self._planned_stance: str | None = None  # the stance foot of the current plan
         self._last_plan_time = -np.inf
+        # The re-plan decided by a tick and not yet handed to the worker (module text): the tick's
+        # inputs, its gait schedule eta and its walking sequence.
+        self._replan: tuple[Tick, GaitPhase, np.ndarray, np.ndarray, int] | None = None
 
     @classmethod
     def build(cls, setup: StrategySetup) -> LmpcStepping:
@@ -65,6 +74,14 @@ class LmpcStepping:
         self.planner.reset()
         self._planned_stance = None
         self._walk_sequence += 1
+
+    def after_step(self) -> None:
+        """Hand the worker the re-plan this tick decided, if any (module text)."""
+        if self._replan is None:
+            return
+        (tick, phase, velocity_heading, eta, sequence), self._replan = self._replan, None
+        self._worker.submit(self._parameters(tick, phase, velocity_heading, eta), (tick.time, phase.stance, sequence),
+                            self.planner.take_cold_start())
 
     def plan(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray) -> StepPlan:
         sample = self._sample(tick, phase, velocity_heading)
@@ -97,37 +114,47 @@ class LmpcStepping:
             if finished is not None:
                 state_time, stance, sequence = finished.tag
                 self.counters.lmpc_solve_us.append(finished.solve_us)
+                self.counters.lmpc_c_us.append(1e6 * finished.solution.solve_time_s)
                 self.counters.lmpc_solve_at.append(state_time)
                 if sequence == self._walk_sequence:  # else: solved for a walk that has ended, not a plan
                     self._took_plan(self.planner.adopt(finished.solution, finished.params, state_time), stance)
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
         if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
-            planner = self.planner
-            ts = planner.cfg.nominal_ts / tick.k
-            first_yaw = tick.yaw_ref + command.yaw_rate * phase.remaining
-            sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
-            # The footstep regulariser's first step: the capture-point step (computed only when planning).
-            nominal_step = self._capture_point.plan(tick, phase, velocity_heading).target
-            params = planner.parameters(
-                state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
-                self._linearisation_wrench(now), self.gait.eta(planner.horizon, ts), ts,
-                self.geometry.com_height, tick.plane, tick.yaw_ref, command.yaw_rate,
-                nominal_steps(nominal_step, phase.swing, first_yaw, velocity_heading, phase.duration,
-                              self.geometry.step_width, tick.plane),
-                [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration],
-                now, self._planned_stance == phase.stance)
             self._last_plan_time = now
             if self._worker is not None:
-                self._worker.submit(params, (now, phase.stance, self._walk_sequence), planner.take_cold_start())
+                eta = self.gait.eta(self.planner.horizon, self.planner.cfg.nominal_ts / tick.k)  # the gait's now
+                self._replan = (tick, phase, velocity_heading, eta, self._walk_sequence)
             else:
+                params = self._parameters(tick, phase, velocity_heading,
+                                          self.gait.eta(self.planner.horizon, self.planner.cfg.nominal_ts / tick.k))
                 start = time.perf_counter_ns()
-                solution = planner.solve(params, now)
+                solution = self.planner.solve(params, now)
                 self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
+                self.counters.lmpc_c_us.append(1e6 * solution.solve_time_s)
                 self.counters.lmpc_solve_at.append(now)
                 self._took_plan(solution, phase.stance)
         if self._planned_stance != phase.stance:
             return None
         return self.planner.sample(now)
+
+    def _parameters(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray,
+                    eta: np.ndarray) -> LmpcParameters:
+        """The LMPC problem from a re-planning tick's state and the gait's schedule `eta` then
+        (`LmpcPlanner.parameters`)."""
+        planner, state, command, now = self.planner, tick.state, tick.command, tick.time
+        ts = planner.cfg.nominal_ts / tick.k
+        first_yaw = tick.yaw_ref + command.yaw_rate * phase.remaining
+        sole_yaw = float(yaw_of(state.sole_rotation[phase.stance]))
+        # The footstep regulariser's first step: the capture-point step (computed only when planning).
+        nominal_step = self._capture_point.plan(tick, phase, velocity_heading).target
+        return planner.parameters(
+            state.com, state.com_velocity, state.rotation, state.angular_velocity, state.sole[phase.stance],
+            self._linearisation_wrench(now), eta, ts,
+            self.geometry.com_height, tick.plane, tick.yaw_ref, command.yaw_rate,
+            nominal_steps(nominal_step, phase.swing, first_yaw, velocity_heading, phase.duration,
+                          self.geometry.step_width, tick.plane),
+            [sole_yaw, first_yaw, first_yaw + command.yaw_rate * phase.duration],
+            now, self._planned_stance == phase.stance)
 
     def _took_plan(self, solution: LmpcSolution, stance: str) -> None:
         """After the planner adopted (or refused) a finished solve: a usable one is the plan for

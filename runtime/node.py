@@ -78,6 +78,7 @@ class RuntimeStats:
     unapplied_commands: int = 0  # commands the armed drives did not apply (see the module text)
     end: str | None = None  # how the run ended: stopped, silent, unreachable, disarmed by the hardware, unhealthy
     tick_us: list[float] = field(default_factory=list)  # whole controller step
+    after_step_us: list[float] = field(default_factory=list)  # Controller.after_step, once the command is out
 
 
 class RuntimeNode:
@@ -186,7 +187,9 @@ class RuntimeNode:
                 self.stats.end = "unhealthy"
                 return
             self.hardware.send(command)
+            start = time.perf_counter_ns()
             self.controller.after_step()
+            self.stats.after_step_us.append((time.perf_counter_ns() - start) * 1e-3)
             if packet.drive_mode == DriveMode.ARMED:
                 self._sent.append(command.seq)
             self.stats.answered += 1

@@ -44,6 +44,10 @@ class SteppingStrategy(Protocol):
     def new_walking_sequence(self) -> None:
         """The robot starts walking from standing (what was planned before is void)."""
 
+    def after_step(self) -> None:
+        """The work of the last `plan` that the tick's command does not wait for
+        (`Controller.after_step`)."""
+
     def close(self) -> None:
         """Release what the strategy holds (threads)."""
 
@@ -88,6 +92,9 @@ class CapturePointStepping:
 
     def new_walking_sequence(self) -> None:
         pass  # plans nothing ahead
+
+    def after_step(self) -> None:
+        pass  # nothing left after the tick
 
     def close(self) -> None:
         pass

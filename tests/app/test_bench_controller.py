@@ -29,6 +29,12 @@ def test_the_lmpc_is_benched_inside_the_tick_and_on_its_worker_thread(capsys):
     # On the worker every tick is either during a solve or outside all of them.
     during, outside = worker["controller_step_during_solve"]["count"], worker["controller_step_outside_solve"]["count"]
     assert during + outside == TICKS and during >= worker["lmpc"]["count"]
+    for run in (lockstep, worker):  # the work after each tick's command, and each solve's time in C
+        assert run["after_step"]["count"] == TICKS and run["lmpc_c"]["count"] == run["lmpc"]["count"]
+    # The headline: the realtime configuration's figures, repeated.
+    assert out["realtime_tick"]["controller_step"] == {
+        key: worker["controller_step"][key] for key in ("median_us", "p99_us")}
+    assert out["realtime_tick"]["outside_solve"]["p99_us"] == worker["controller_step_outside_solve"]["p99_us"]
 
 
 def test_a_capture_point_strategy_has_only_the_lockstep_run(capsys):
