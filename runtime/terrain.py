@@ -75,14 +75,19 @@ def tangent_plane(sole_position: np.ndarray, sole_rotation: np.ndarray) -> Terra
     """The sagittal tangent plane at a foot in contact, from its sole frame {F}: position (m,
     world) and rotation sole -> world. The plane contains the sole point and the foot's x axis
     and is level across it (see module docstring)."""
-    along = np.asarray(sole_rotation, float)[:, 0]
-    across = np.cross([0.0, 0.0, 1.0], along)
-    norm = np.linalg.norm(across)
+    # across = z x along and normal = along x (across / |across|), normalised: the cross products
+    # in Python floats, each component as np.cross computes it (a1 b2 - a2 b1, ...), the norms and
+    # the offset from numpy's dot, as np.linalg.norm and @ take them: the same bits, without np.cross's
+    # and np.linalg.norm's wrappers (some 50 us on the tick a foot settles).
+    ax, ay, az = np.asarray(sole_rotation, float)[:, 0].tolist()
+    across = np.array([0.0 * az - 1.0 * ay, 1.0 * ax - 0.0 * az, 0.0 * ay - 0.0 * ax])
+    norm = math.sqrt(across.dot(across))
     if norm < 1e-6:
         raise ValueError("the foot's x axis is vertical: no tangent plane")
-    normal = np.cross(along, across / norm)
-    normal /= np.linalg.norm(normal)
-    return TerrainPlane(tuple(float(v) for v in normal), float(normal @ np.asarray(sole_position, float)))
+    cx, cy, cz = (across / norm).tolist()
+    normal = np.array([ay * cz - az * cy, az * cx - ax * cz, ax * cy - ay * cx])
+    normal /= math.sqrt(normal.dot(normal))
+    return TerrainPlane(tuple(normal.tolist()), float(normal.dot(np.asarray(sole_position, float))))
 
 
 class TerrainEstimator:
@@ -121,6 +126,6 @@ class TerrainEstimator:
                     self.rejected += 1
                     continue
                 self.plane = plane
-                self.history.append(TerrainSample(time, side, self.plane, tuple(float(v) for v in sole[side]),
+                self.history.append(TerrainSample(time, side, self.plane, tuple(np.asarray(sole[side], float).tolist()),
                                                   float(yaw_of(sole_rotation[side]))))
         return self.plane
