@@ -7,9 +7,12 @@ import pytest
 
 from stepmpc.model import GRAVITY
 from stepmpc.runtime.lmpc_worker import PlanWorker
+from stepmpc.runtime.node import RuntimeNode
 from stepmpc.runtime.planner import LmpcPlanner, nominal_steps
 from stepmpc.runtime.stepping import capture_point_step
 from stepmpc.runtime.terrain import FLAT, TerrainPlane
+from stepmpc.sim.emulator import Emulator
+from stepmpc.sim.inprocess import InProcessHardware
 
 
 @pytest.fixture(scope="module")
@@ -196,3 +199,55 @@ def test_plan_linearisation_reads_the_previous_plan_with_each_stages_foot(config
     x_lin, _ = planner.plan_linearisation(first.x_t, first.u_t, eta, ts, 2.0, first.nominal_steps, False)
     np.testing.assert_array_equal(x_lin[:5, 12:15], np.tile(first.x_t[12:15], (5, 1)))
     np.testing.assert_array_equal(x_lin[5:, 12:15], np.tile(plan.step2, (5, 1)))
+
+
+class _Recording(InProcessHardware):
+    """The in-process hardware, keeping every command sent."""
+
+    def __init__(self, emulator, duration):
+        super().__init__(emulator, duration)
+        self.sent = []
+
+    def send(self, command) -> None:
+        self.sent.append(np.concatenate([command.tau_ff, command.qd_des]))
+        super().send(command)
+
+
+def test_on_the_worker_the_re_plan_is_handed_over_after_the_command_and_after_step_is_optional(config, monkeypatch):
+    """The realtime configuration, made deterministic by a poll that waits for a running solve
+    (each plan adopted at the tick after its re-plan): the node runs `Controller.after_step`, which
+    builds and submits the re-plan once the command is out; a caller that never runs it gets the
+    same problems from the next `step`, so the same commands, bit for bit."""
+    poll = PlanWorker.poll
+
+    def waiting_poll(worker):
+        while (finished := poll(worker)) is None and not worker.idle:
+            time.sleep(1e-4)
+        return finished
+
+    monkeypatch.setattr(PlanWorker, "poll", waiting_poll)
+    runs = {}
+    for after_step in (True, False):
+        hardware = _Recording(Emulator(config, "walk"), 2.0)
+        node = RuntimeNode(config, "lmpc", hardware, lmpc_thread=True)
+        controller = node.controller
+        handed_over = []  # per tick: did the re-plan reach the worker in after_step, not in step?
+        if after_step:
+            def watched_after_step(step_done=controller.after_step):
+                idle = controller.stepping._worker.idle
+                step_done()
+                handed_over.append(idle and not controller.stepping._worker.idle)
+            controller.after_step = watched_after_step
+        else:
+            controller.after_step = lambda: None
+        try:
+            node.run()
+        finally:
+            node.close()
+        assert hardware.emulator.fall is None
+        runs[after_step] = (np.array(hardware.sent), len(controller.counters.lmpc_solve_at), sum(handed_over))
+    (with_after, solves, handed), (without_after, solves_without, _) = runs[True], runs[False]
+    # every re-plan went to the worker in after_step (the run's last may end unpolled)
+    assert solves > 20 and handed - solves in (0, 1)
+    assert solves_without == solves
+    np.testing.assert_array_equal(with_after, without_after)
