@@ -134,8 +134,8 @@ def run(config, scenario: str, seconds: float, strategy: str) -> dict:
               "lockstep": _closed_loop(config, scenario, seconds, strategy, lmpc_thread=False)}
     if strategy == "lmpc":
         realtime = report["lmpc_thread"] = _closed_loop(config, scenario, seconds, strategy, lmpc_thread=True)
-        report["realtime_tick"] = {
-            name: {key: realtime[figure].get(key) for key in ("median_us", "p99_us")}
-            for name, figure in (("controller_step", "controller_step"), ("during_solve", "controller_step_during_solve"),
-                                 ("outside_solve", "controller_step_outside_solve"), ("after_step", "after_step"))}
+        figures = (("controller_step", "controller_step"), ("during_solve", "controller_step_during_solve"),
+                   ("outside_solve", "controller_step_outside_solve"), ("after_step", "after_step"))
+        report["realtime_tick"] = {name: {key: realtime[figure].get(key) for key in ("median_us", "p99_us")}
+                                   for name, figure in figures}
     return report

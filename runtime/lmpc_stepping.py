@@ -108,7 +108,7 @@ class LmpcStepping:
     def _sample(self, tick: Tick, phase: GaitPhase, velocity_heading: np.ndarray) -> PlanSample | None:
         """Re-plan when due; the plan's sample now (None: no plan for this stance yet). With the
         worker thread, a plan is adopted when its solve finishes, as the plan from its state's time."""
-        now, state, command = tick.time, tick.state, tick.command
+        now = tick.time
         if self._worker is not None:
             finished = self._worker.poll()
             if finished is not None:
