@@ -12,11 +12,12 @@ the tick cannot run its Python. It runs only the generated C's fill and solve (`
 one ctypes call, which releases the lock throughout; the parameters are packed into the C
 workspace by `submit` and the plan is copied out of it by `poll`, both on the controller's thread.
 Its Python is waking up and going back to sleep (`queue.SimpleQueue`, whose waits are in C)
-around that call: a few microseconds, twice a solve, each taken when the tick releases the lock
-(in its own foreign calls, or after the interpreter's switch interval) and given back before
-the tick's foreign call returns, most of the time. The same packing, the same C call and the same
-copies as `LmpcSolver.solve`: a solve on the worker gives the same plan, bit for bit, as the same
-solve inside the tick.
+around that call: a few microseconds, twice a solve, each taken when the tick's thread releases
+the lock (its own foreign calls, its wait for the next packet, or the interpreter's switch
+interval), so the tick waits at most for a hand-over. The controller (`lmpc_stepping`) builds
+and submits a re-plan once the tick's command is out. The same packing, the same C call and the
+same copies as `LmpcSolver.solve`: a solve on the worker gives the same plan, bit for bit, as the
+same solve inside the tick.
 """
 
 from __future__ import annotations
