@@ -72,12 +72,13 @@ def _stats(samples_us) -> dict:
 
 def _during_solves(start_ns: np.ndarray, tick_us: np.ndarray, submitted: np.ndarray, solve_us) -> np.ndarray:
     """Which ticks (wall-clock starts `start_ns`, ns, and durations `tick_us`) overlap a worker
-    solve: the one submitted in tick `submitted[i]` runs from that tick's start (the submit comes
-    later in it) for `solve_us[i]` after its end, an interval that may hold one tick too many."""
+    solve: the one submitted by tick `submitted[i]` (in its `after_step`, before the next tick
+    starts) runs from that tick's start until `solve_us[i]` after the next tick's start, an
+    interval that may hold a tick too many. A polled solve's tick is never the last tick."""
     end_ns = start_ns + (1e3 * tick_us).astype(np.int64)
     during = np.zeros(len(start_ns), dtype=bool)
     for tick, us in zip(submitted, solve_us):
-        during |= (start_ns < end_ns[tick] + int(1e3 * us)) & (end_ns > start_ns[tick])
+        during |= (start_ns < start_ns[tick + 1] + int(1e3 * us)) & (end_ns > start_ns[tick])
     return during
 
 
