@@ -151,12 +151,16 @@ class GaitSupervisor:
             return
         if len(self._touchdowns) == 3 and self._touchdowns[2][0] > self._touchdowns[0][0]:
             (t0, p0), _, (t1, p1) = self._touchdowns
-            mean = heading_matrix(tick.yaw_ref).T @ ((p1 - p0) / (t1 - t0))
-            error = np.array([command.forward, command.lateral]) - mean
-            if np.abs(error).max() > self.cfg.velocity_trim_error_max:
+            mean_x, mean_y = (heading_matrix(tick.yaw_ref).T @ ((p1 - p0) / (t1 - t0))).tolist()
+            # The 2-vectors in Python floats: the same operations as numpy's elementwise ones
+            # (error = command - mean, clip(trim + gain error, -limit, limit)), without their
+            # wrappers (np.clip's above all) at each touchdown.
+            error = (command.forward - mean_x, command.lateral - mean_y)
+            if max(abs(error[0]), abs(error[1])) > self.cfg.velocity_trim_error_max:
                 return  # a disturbance (a push), not the model error the trim is for
-            limit = self.cfg.velocity_trim_max
-            self.velocity_trim = np.clip(self.velocity_trim + self.cfg.velocity_trim_gain * error, -limit, limit)
+            limit, gain = self.cfg.velocity_trim_max, self.cfg.velocity_trim_gain
+            self.velocity_trim = np.array([min(max(trim + gain * e, -limit), limit)
+                                           for trim, e in zip(self.velocity_trim.tolist(), error)])
 
     def _reactive_step_duration(self, swing: str, k: float, state: EstimatedState, yaw_ref: float) -> float:
         """How long the step forced by a push from standing lasts (s): see `capture_timed_duration`,
@@ -184,14 +188,15 @@ class GaitSupervisor:
         stance = state.sole["right" if swing == "left" else "left"]
         omega = math.sqrt(GRAVITY / geometry.com_height)
         xi = capture_point(state.com, state.com_velocity, geometry.com_height)
-        away = heading_matrix(yaw_ref).T @ (xi - stance[:2])  # forward, lateral, m
-        toward_swing = away[1] if swing == "left" else -away[1]
-        for duration in np.arange(longest, shortest, -REACTIVE_TIMING_STEP):
+        # Python floats from here (numpy's scalars give the same values, each operation slower)
+        forward, sideways = (heading_matrix(yaw_ref).T @ (xi - stance[:2])).tolist()  # away from the stance, m
+        toward_swing = sideways if swing == "left" else -sideways
+        for duration in np.arange(longest, shortest, -REACTIVE_TIMING_STEP).tolist():
             growth = math.exp(omega * duration)
             lateral = toward_swing * growth + geometry.step_width / (growth + 1.0)
-            if ((not sagittal or abs(away[0]) * growth <= limit.forward)
+            if ((not sagittal or abs(forward) * growth <= limit.forward)
                     and toward_swing * growth >= -self.cfg.capture_margin and lateral <= limit.lateral_max):
-                return float(duration)
+                return duration
         return shortest
 
     def _start_walking(self, side: str, k: float, state: EstimatedState, duration: float | None = None) -> None:
