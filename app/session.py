@@ -21,8 +21,13 @@ only the processes' endings (`run_session` then raises SessionError, the command
 line). `processes` names each process's `exit_code`, the `signal` that ended it (or null),
 whether the session stopped it (`stopped_by_session`: "SIGINT", "SIGKILL" after STOP_GRACE_S, or
 null), and its `last_words` (the last line of its standard error); `first_to_end` which one
-ended first. The command exits non-zero when the robot did not survive or a process failed
-(`process_failed`: a non-zero exit code, or a signal the session did not send).
+ended first. STOP_GRACE_S is long because a process stopped on a loaded machine may need it to
+write its log: at load 16 on 2 cores a runtime had not finished 10 s after its SIGINT. Each log
+is complete or absent (stepmpc.session_log.write_atomically); `lost_logs` names each log missing,
+with why on one line (cut short: its process was killed while writing it, the partial file
+removed; or not written: how its process ended), and the session goes on without it. The command
+exits non-zero when the robot did not survive, a process failed (`process_failed`: a non-zero
+exit code, or a signal the session did not send) or a log was lost.
 
 Model mismatch: `--sim-set SECTION.KEY=VALUE` (as `stepmpc --set`, repeatable) changes the
 configuration of the emulator only, on top of any `--set`: the robot it emulates (torso mass,
@@ -47,8 +52,9 @@ import numpy as np
 
 from stepmpc.commandline import check_seed
 from stepmpc.config import ConfigError
+from stepmpc.session_log import partial_path
 
-STOP_GRACE_S = 10.0  # s a process gets to exit after SIGINT before it is killed
+STOP_GRACE_S = 60.0  # s a process gets to exit (and write its log) after SIGINT before it is killed
 
 
 class SessionError(RuntimeError):
@@ -158,6 +164,21 @@ def _how_it_ended(ending: dict) -> str:
     return f"signal {ending['signal']}" if ending["signal"] else f"exit code {ending['exit_code']}"
 
 
+def _lost_log(path: Path, process: str, ending: dict) -> str | None:
+    """Why the log `path` of `process` ("emulator", "runtime"; its `ending`) is missing, on one
+    line; None when it is there. Its partial file (stepmpc.session_log.partial_path) means the
+    process was ended while writing it: the partial file is removed."""
+    if path.exists():
+        return None
+    partial = partial_path(path)
+    if not partial.exists():
+        return f"not written: the {process} ended ({_how_it_ended(ending)}; its last words: {ending['last_words']})"
+    partial.unlink()
+    how = (f"was killed by the session (SIGKILL, {STOP_GRACE_S:g} s after its SIGINT)"
+           if ending["stopped_by_session"] == "SIGKILL" else f"ended ({_how_it_ended(ending)})")
+    return f"cut short (removed): the {process} {how} while writing it"
+
+
 def _sim_outcome(sim_output: Path) -> dict:
     """The emulator's closing JSON line (its outcome, `wall_time_s` from arming to the end, and
     in realtime its `scheduling`); {} when it left none."""
@@ -198,6 +219,7 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("emulator.npz", "runtime.npz", "summary.json", "sim.err", "runtime.err", SESSION_LOG):
         (out / stale).unlink(missing_ok=True)
+        partial_path(out / stale).unlink(missing_ok=True)
     endpoint = free_endpoint(config.hardware.link)  # tls/ when the link has certificates
     sim_args = ["sim", "--scenario", scenario, "--seed", str(seed), "--log", str(out / "emulator.npz"),
                 "--listen", endpoint]
@@ -252,9 +274,12 @@ def run_session(scenario: str, controller: str = "lmpc", seed: int = 0, out_dir:
     wall = time.perf_counter() - start
     processes = {"sim": _ending(sim, stopped["sim"], out / "sim.err"),
                  "runtime": _ending(runtime, stopped["runtime"], out / "runtime.err")}
+    lost_logs = {log: why for log, process, ending in (("emulator.npz", "emulator", processes["sim"]),
+                                                       ("runtime.npz", "runtime", processes["runtime"]))
+                 if (why := _lost_log(out / log, process, ending)) is not None}
     ended = {"processes": processes, "first_to_end": first_to_end,
              "process_failed": any(_failed(e) for e in processes.values()),
-             "exit_codes": {"sim": sim.returncode, "runtime": runtime.returncode}}
+             "exit_codes": {"sim": sim.returncode, "runtime": runtime.returncode}, "lost_logs": lost_logs}
     if not (out / "emulator.npz").exists():
         write_summary({"scenario": loaded.name, "controller": controller, "seed": seed, "survived": None,
                        "end": "the emulator left no log", **ended}, out / "summary.json")
@@ -306,6 +331,8 @@ def run_session_command(args) -> int:
             if _failed(ending):
                 print(f"stepmpc session: the {'emulator' if name == 'sim' else 'runtime'} failed "
                       f"({_how_it_ended(ending)}; its last words: {ending['last_words']})", file=sys.stderr)
+        for log, why in summary["lost_logs"].items():
+            print(f"stepmpc session: {log} lost: {why}", file=sys.stderr)
         if live:
             live.hold()
-    return 0 if summary["survived"] and not summary["process_failed"] else 1
+    return 0 if summary["survived"] and not summary["process_failed"] and not summary["lost_logs"] else 1

@@ -21,6 +21,9 @@ seed give byte-identical files. Members:
                          commands (future, stale, repeated, invalid: stepmpc.sim.emulator), arm requests (arm_action)
 
 Units are those of the message fields (SI). Rows of one stream are in time order.
+
+Logs are written through `write_atomically` (this log, and the runtime's, stepmpc.runtime.node):
+a log file is complete or absent, never cut short, even when its writer is killed mid-write.
 """
 
 from __future__ import annotations
@@ -28,14 +31,43 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import os
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Iterator
 
 import numpy as np
 
 _EPOCH = (1980, 1, 1, 0, 0, 0)
+PARTIAL_SUFFIX = ".partial"
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where `write_atomically` writes the log `path` until it is complete: beside it, in the
+    same directory (so that the rename cannot cross file systems)."""
+    path = Path(path)
+    return path.with_name(path.name + PARTIAL_SUFFIX)
+
+
+@contextmanager
+def write_atomically(path: str | Path) -> Iterator[BinaryIO]:
+    """A binary file for the log `path`: it is `partial_path(path)`, renamed onto `path`
+    (os.replace, atomic) once written and closed. So `path` holds a complete log or none: a
+    writer killed mid-write leaves only the partial file (the session reports it:
+    stepmpc.app.session, `lost_logs`); an exception removes it. Atomic against the writer's
+    death, not the machine's (no fsync: a session's logs are not worth a disk flush each)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = partial_path(path)
+    try:
+        with open(partial, "wb") as stream:
+            yield stream
+        os.replace(partial, path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
 
 
 class SessionRecorder:
@@ -76,10 +108,10 @@ class SessionRecorder:
         return out
 
     def write(self, path: str | Path) -> Path:
-        """Write the log (deterministic bytes); returns the path."""
+        """Write the log (deterministic bytes; `write_atomically`); returns the path."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        with (write_atomically(path) as stream,
+              zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive):
             for name, array in self.arrays().items():
                 buffer = io.BytesIO()
                 np.lib.format.write_array(buffer, np.array(array, order="C"), allow_pickle=False)

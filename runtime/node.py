@@ -57,6 +57,7 @@ from stepmpc.hardware import Hardware
 from stepmpc.messages import ArmAction, DriveMode, EstimateAndPlan, MessageError, VelocityCommand
 from stepmpc.model import SIDES
 from stepmpc.realtime import RealtimeProcess
+from stepmpc.session_log import write_atomically
 
 from .controller import Controller
 from .stepping import capture_point
@@ -307,7 +308,8 @@ class RuntimeNode:
         disarm_reason and disarm_time (s), tsc_solver: the TSC's QP solver, "osqp" or "daqp",
         tsc_implementation: "python" or "generated" (config/tsc.toml), the terrain estimates
         rejected as too steep, scheduling: what a realtime process got, `RealtimeProcess.scheduling`,
-        or null)."""
+        or null). Written at `path` exactly, complete or not at all (stepmpc.session_log.write_atomically):
+        a runtime killed while writing it leaves no cut-short log."""
         import json
 
         counters = self.controller.counters
@@ -322,7 +324,9 @@ class RuntimeNode:
                 "tsc_implementation": self.config.tsc.implementation,
                 "terrain_rejected": self.controller.terrain.rejected,
                 "scheduling": None if self.realtime is None else self.realtime.scheduling}
-        np.savez_compressed(path, meta=np.array(json.dumps(meta, sort_keys=True)), **self.log_arrays())
+        arrays = self.log_arrays()
+        with write_atomically(path) as stream:
+            np.savez_compressed(stream, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
 
     def close(self) -> None:
         """Stop the controller's threads and close the hardware."""

@@ -100,3 +100,63 @@ def test_a_runtime_whose_hardware_goes_silent_exits_non_zero_with_one_line(tmp_p
     assert runtime.returncode == 1
     assert runtime.stderr.strip().splitlines()[-1].endswith("the hardware went silent"), runtime.stderr
     assert json.loads(runtime.stdout.splitlines()[-1])["end"] == "silent"
+
+
+# Put on the runtime's PYTHONPATH: its log writer (np.savez_compressed, the runtime's only caller)
+# SIGKILLs its own process as it starts the log's second member, the first already on disk: a
+# runtime killed while writing its log, as a push sweep's was under load (it left a 439-byte
+# runtime.npz, and the session a BadZipFile traceback instead of a summary).
+_KILLED_WHILE_WRITING = '''
+import os
+import signal
+
+import numpy
+import numpy.lib.format
+
+_savez_compressed, _write_array = numpy.savez_compressed, numpy.lib.format.write_array
+_members = []
+
+
+def _killed_at_the_second_member(*args, **kwargs):
+    _members.append(None)
+    if len(_members) == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _write_array(*args, **kwargs)
+
+
+def _savez_compressed_killed_midway(*args, **kwargs):
+    numpy.lib.format.write_array = _killed_at_the_second_member
+    return _savez_compressed(*args, **kwargs)
+
+
+numpy.savez_compressed = _savez_compressed_killed_midway
+'''
+
+
+def test_a_runtime_killed_while_writing_its_log_leaves_none_and_the_summary_says_so(tmp_path, monkeypatch):
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_KILLED_WHILE_WRITING)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(hook), os.environ.get("PYTHONPATH")])))
+    out = tmp_path / "session"
+    summary = run_session("stand", "cp-bounded", out_dir=out, duration=0.5, plots=False, progress=None)
+    assert summary["processes"]["runtime"]["signal"] == "SIGKILL" and summary["process_failed"]
+    assert summary["lost_logs"] == {"runtime.npz": "cut short (removed): the runtime ended (signal SIGKILL) "
+                                                   "while writing it"}
+    assert json.loads((out / "summary.json").read_text())["lost_logs"] == summary["lost_logs"]
+    assert not (out / "runtime.npz").exists() and not (out / "runtime.npz.partial").exists()
+    assert read_log(out / "emulator.npz").meta["outcome"]["end"] == "duration"
+    assert summary["survived"]
+
+
+def test_a_log_the_session_killed_its_process_writing_is_named_with_the_grace_it_had(tmp_path):
+    from stepmpc.app.session import STOP_GRACE_S, _lost_log
+
+    (tmp_path / "runtime.npz.partial").write_bytes(b"PK\x03\x04")
+    ending = {"exit_code": -9, "signal": "SIGKILL", "stopped_by_session": "SIGKILL", "last_words": None}
+    assert _lost_log(tmp_path / "runtime.npz", "runtime", ending) == (
+        f"cut short (removed): the runtime was killed by the session (SIGKILL, {STOP_GRACE_S:g} s after its SIGINT) "
+        "while writing it")
+    assert not (tmp_path / "runtime.npz.partial").exists()
+    assert _lost_log(tmp_path / "runtime.npz", "runtime", ending) == (
+        "not written: the runtime ended (signal SIGKILL; its last words: None)")
