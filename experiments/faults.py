@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from .campaign import Job, run_campaign
-from .jobs import session_dir, session_overrides
+from .jobs import require_logs, session_dir, session_overrides
 from .manifest import markdown_table, write_manifest
 
 SCENARIOS = ("walk", "push")
@@ -141,6 +141,7 @@ def run_fault_job(job: Job, out_dir: Path) -> dict:
     session_overrides(p | {"agf": "on"})
     summary = run_session(p["scenario"], p["controller"], p["seed"], session_dir(out_dir, job.key),
                           config_dir=p["config_dir"], plots=False, progress=None, sim_overrides=p["sim_overrides"])
+    require_logs(summary)
     forward = (summary.get("velocity_tracking") or {}).get("forward") or {}
     recovery = summary.get("recovery") or [{}]
     return {

@@ -60,6 +60,19 @@ def session_dir(out_dir: Path, key: str) -> Path:
     return Path(out_dir) / "sessions" / key
 
 
+class LostLog(RuntimeError):
+    """A job's session lost a log (stepmpc.app.session, `lost_logs`): its figures would lack
+    what that log held."""
+
+
+def require_logs(summary: dict) -> None:
+    """Raise LostLog, naming on one line each log the session lost and why: the campaign stores
+    that as the job's error, and a rerun of the campaign runs the job again."""
+    lost = summary["lost_logs"]
+    if lost:
+        raise LostLog("; ".join(f"{log} lost: {why}" for log, why in lost.items()))
+
+
 def has_log(out_dir: Path, key: str, name: str = "emulator.npz") -> bool:
     """Whether job `key` left a log `name` (the emulator's: what clips are drawn from)."""
     return (session_dir(out_dir, key) / name).exists()
@@ -89,13 +102,14 @@ def run_push_job(job: Job, out_dir: Path) -> dict:
                                    start=p["push_time"])
     directory = session_dir(out_dir, job.key)
     try:
-        run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],
-                    plots=False, progress=None)
+        summary = run_session(str(scenario), p["controller"], p["seed"], directory, config_dir=p["config_dir"],
+                              plots=False, progress=None)
     except RuntimeError:
         gave_up = controller_gave_up(directory)
         if gave_up is None:
             raise
         return gave_up
+    require_logs(summary)
     return session_metrics(directory, load_config(p["config_dir"], overrides))
 
 

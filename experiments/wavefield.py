@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .campaign import Job, run_campaign
-from .jobs import AGF_CHOICES, agf_overrides, has_log, session_dir, session_overrides
+from .jobs import AGF_CHOICES, agf_overrides, has_log, require_logs, session_dir, session_overrides
 from .manifest import markdown_table, write_manifest
 
 TABLE_HEADERS = ["controller", "AGF", "survived", "fall time [s]", "largest amplitude crossed [m]",
@@ -73,6 +73,7 @@ def run_wavefield_job(job: Job, out_dir: Path) -> dict:
     directory = session_dir(out_dir, job.key)
     summary = run_session(p["scenario"], p["controller"], p["seed"], directory, config_dir=p["config_dir"],
                           duration=p["sim_duration"], progress=None)
+    require_logs(summary)
     config = load_config(p["config_dir"], overrides)
     log = read_session(directory).emulator
     truth = log["truth"]

@@ -8,7 +8,7 @@ import pytest
 
 from stepmpc.config import ConfigError
 from stepmpc.config.scenario import load_scenario
-from stepmpc.experiments.jobs import AGF_OFF, agf_overrides, controller_gave_up, push_job
+from stepmpc.experiments.jobs import AGF_OFF, LostLog, agf_overrides, controller_gave_up, push_job, require_logs
 from stepmpc.experiments.push_comparison import escalation_impulses
 from stepmpc.experiments.pushes import base_scenario_path, push_force, toml_text, write_push_scenario
 from stepmpc.experiments.sweep import largest_survived
@@ -83,3 +83,11 @@ def test_a_controller_that_disarms_itself_counts_as_a_fall(tmp_path):
     assert outcome["survived"] is False and outcome["fall_time"] == 1.25 and "disarmed" in outcome["end"]
     assert controller_gave_up(runtime_log(tmp_path / "b", False)) is None
     assert controller_gave_up(tmp_path / "no-session") is None
+
+
+def test_a_session_that_lost_a_log_fails_its_job_saying_which_log_and_why():
+    require_logs({"lost_logs": {}})
+    why = "cut short (removed): the runtime was killed by the session (SIGKILL, 60 s after its SIGINT) while writing it"
+    with pytest.raises(LostLog) as lost:
+        require_logs({"lost_logs": {"runtime.npz": why}})
+    assert str(lost.value) == f"runtime.npz lost: {why}"
