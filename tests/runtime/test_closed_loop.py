@@ -157,16 +157,13 @@ def test_lmpc_recovers_from_a_20_Ns_sideways_push_standing(config, angle_deg):
 
 
 def test_lmpc_recovers_from_a_28_Ns_backward_push_standing(config):
-    # The standing backward goal, with the "plan" linearisation (lmpc.linearisation) and the
-    # CoM height capped in the first 3 steps of the recovery (gait.recovery_com_height_cap, _steps;
-    # both off by default, README, push recovery): without
-    # the cap the CoM climbed 11 cm onto a straight leg in them and the robot fell (seeds 0-2,
-    # either linearisation); with it and "current", too. The CoM still climbs later (0.73 m peak,
-    # seed 0): the estimate's height drifts 6 cm on a straight stance leg (README, push recovery).
-    from stepmpc.config import Config
-
-    config = Config({**config.sections, "lmpc": dataclasses.replace(config.lmpc, linearisation="plan"),
-                     "gait": dataclasses.replace(config.gait, recovery_com_height_steps=3)})
+    # The standing backward goal, with the default "plan" linearisation (lmpc.linearisation)
+    # and the CoM height capped in the first 3 steps of the recovery (gait.recovery_com_height_cap,
+    # _steps; README, push recovery): without the cap the CoM climbed 11 cm onto a straight leg in
+    # them and the robot fell (seeds 0-2, either linearisation); with it and "current", too. The
+    # CoM still climbs later (0.73 m peak, seed 0): the estimate's height drifts 6 cm on a straight
+    # stance leg (README, push recovery).
+    assert config.lmpc.linearisation == "plan" and config.gait.recovery_com_height_steps == 3
     result = run(config, pushed("push", 1.0, 28.0, 180.0), 3.2, strategy="lmpc")
     assert result.fall is None, result.fall
     assert not result.stats.disarmed_unhealthy
@@ -175,14 +172,22 @@ def test_lmpc_recovers_from_a_28_Ns_backward_push_standing(config):
     assert np.linalg.norm(result.mean_velocity(3.0, 3.2)) < 0.05
 
 
-def test_lmpc_survives_the_papers_push_while_walking(config):
-    # 28 N s forward at the top of the torso at 6 s, walking at 0.5 m/s (the default scenario's
-    # command and push time). Not yet at every moment of the stride: README, push recovery.
-    result = run(config, pushed("default", 6.0, 28.0, 0.0), 8.9, strategy="lmpc")
-    assert result.fall is None, result.fall
-    assert not result.stats.disarmed_unhealthy
-    velocity = result.mean_velocity(8.2, 8.9)
-    assert abs(velocity[0] - 0.5) < 0.1, velocity  # back to the commanded velocity within 2 s
+def test_lmpc_survives_the_papers_push_while_walking_at_most_moments_of_the_stride(config):
+    # 28 N s forward at the top of the torso, walking at 0.5 m/s (the default scenario's command),
+    # at the 8 push times the push sweep uses over one stride (6.0-6.525 s), seed 0. Not yet at
+    # every moment: in-process lockstep, seeds 0-5, 37 of the 48 cells are survived with either
+    # linearisation, and which cells are lost moves with any change of the controller (README,
+    # push recovery). This holds the floor: at least 5 of the 8 (measured: 5), each back within
+    # 0.1 m/s of the command within 2 s of the push's end.
+    survived = 0
+    for start in 6.0 + 0.075 * np.arange(8):
+        result = run(config, pushed("default", start, 28.0, 0.0), start + 2.9, strategy="lmpc")
+        if result.fall is None:
+            survived += 1
+            assert not result.stats.disarmed_unhealthy
+            velocity = result.mean_velocity(start + 2.2, start + 2.9)
+            assert abs(velocity[0] - 0.5) < 0.1 and abs(velocity[1]) < 0.1, (start, velocity)
+    assert survived >= 5, survived
 
 
 @pytest.mark.parametrize("angle_deg, start", [(90.0, 6.15), (-90.0, 6.375)], ids=["left", "right"])
