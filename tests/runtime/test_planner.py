@@ -89,6 +89,7 @@ def single_stance(planner, robot_model, velocity: float):
     """Right foot at y = -0.125 m, CoM over it at rest height with forward velocity `velocity`
     (m/s), zero velocity command, the left foot's touchdown at stage 7 with the nominal steps the
     controller gives (the capture-point step, `stepping`): the plan from this state."""
+    planner.reset()  # a walking sequence of its own: no earlier test's plan to linearise about ("plan")
     mass = robot_model.total_mass
     stance, height, ts = np.array([0.0, -0.125, 0.0]), 0.584, planner.cfg.nominal_ts
     com, com_velocity = np.array([0.0, -0.125, height]), np.array([velocity, 0.0, 0.0])
