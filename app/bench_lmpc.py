@@ -17,10 +17,11 @@ All figures come from one run on one walking-like sequence (codegen.scenarios), 
                      vs_peer_exact;
 and accuracy_vs_exact: the plans' errors against proxsuite at eps_abs EXACT_EPS (m, rad/s, N), and
 peer_accuracy_vs_exact the peer's at OSQP's eps_abs.
-These top-level figures are the default solver's (OSQP, `lmpc.solver = "osqp"`); `condensed_daqp`
-holds the same figures (full update, C loop, iterations, statuses, accuracy, the ratios to the
-same peers) for the library's other solver, `lmpc.solver = "condensed_daqp"` (the states condensed
-out, the dense QP solved exactly by DAQP), measured in the same run and the same turns.
+These top-level figures are the configured solver's (`solver`: `lmpc.solver`, by default
+"condensed_daqp": the states condensed out, the dense QP solved exactly by DAQP); the library's
+other solver holds the same figures (full update, C loop, iterations, statuses, accuracy, the
+ratios to the same peers) under its name ("osqp" or "condensed_daqp"), measured in the same run
+and the same turns. `speedup_median` and `vs_floor` are the configured solver's too.
 Timing is wall-clock and noisy (shared machine): read the medians and the ratios. The solvers take
 turns, BLOCK problems each (each keeps its own warm start along the sequence), so that a change of
 the machine's load during the run weighs on all of them alike.
@@ -164,32 +165,34 @@ def run(config: Config, problems: int) -> dict:
             "vs_peer_matched_accuracy": None if matched is None else round(stats["median"] / peer_us[matched], 3),
         }
 
-    osqp = figures("c", "osqp")
+    by_solver = {"osqp": figures("c", "osqp"), "condensed_daqp": figures("condensed", "condensed_daqp")}
+    configured = by_solver.pop(cfg.solver)
+    (other_name, other), = by_solver.items()
     py_stats = median_p99(runs["python"][0], digits=2)
-    c_median = osqp["c_full_update_us"]["median"]
-    condensed_figures = figures("condensed", "condensed_daqp")
+    c_median = configured["c_full_update_us"]["median"]
     return {
+        "solver": cfg.solver,
         "horizon": cfg.horizon,
         "n_variables": solver.n_variables,
         "n_constraints": solver.n_constraints,
         "nnz_P": solver.nnz_p,
         "nnz_A": solver.nnz_a,
         "problems": problems,
-        **{key: osqp[key] for key in ("c_full_update_us", "c_loop_us")},
+        **{key: configured[key] for key in ("c_full_update_us", "c_loop_us")},
         "python_path_us": py_stats,
         "speedup_median": round(py_stats["median"] / c_median, 2),
-        **{key: osqp[key] for key in ("iterations", "status_counts")},
+        **{key: configured[key] for key in ("iterations", "status_counts")},
         "peer_solver": "proxsuite.proxqp.sparse (warm start, eps_abs as OSQP's, eps_rel 0)",
         "peer_solver_us": median_p99(runs[cfg.osqp.eps_abs][0], digits=2),
         "peer_exact_us": {"eps_abs": EXACT_EPS, **median_p99(runs["exact"][0], digits=2)},
         "kkt_floor_us": {"median": round(floor, 2)},
-        **{key: osqp[key] for key in ("vs_peer", "vs_peer_exact")},
+        **{key: configured[key] for key in ("vs_peer", "vs_peer_exact")},
         "vs_floor": round(c_median / floor, 3),
-        "accuracy_vs_exact": osqp["accuracy_vs_exact"],
+        "accuracy_vs_exact": configured["accuracy_vs_exact"],
         "peer_accuracy_vs_exact": peer_accuracies[cfg.osqp.eps_abs],
-        **{key: osqp[key] for key in ("peer_matched_accuracy", "vs_peer_matched_accuracy")},
+        **{key: configured[key] for key in ("peer_matched_accuracy", "vs_peer_matched_accuracy")},
         "osqp_settings": pipeline.osqp_settings(cfg),
-        "condensed_daqp": condensed_figures,
+        other_name: other,
     }
 
 
