@@ -105,7 +105,8 @@ def test_live_view_renders_the_robot_mid_walk(tmp_path):
         browser.call("Emulation.setDeviceMetricsOverride", width=WINDOW[0], height=WINDOW[1], deviceScaleFactor=1,
                      mobile=False)
         browser.call("Page.navigate", url=live_view_url())
-        deadline = time.monotonic() + 90.0
+        # A bound for a slow machine, not a timing figure: under a loaded CI (load 5-6) 90 s was too short.
+        deadline = time.monotonic() + 300.0
         previous = None
         while True:  # the viewer's page loads, then takes in the run: done when the 3D view stops changing
             time.sleep(3.0)
