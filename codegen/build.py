@@ -4,11 +4,16 @@
 The build directory is BUILD_ROOT/lmpc-<target> (the checkout's gitignored build/, or for an installed
 package the user's cache dir: `stepmpc.paths`; the layout is `stepmpc.lmpc_library`'s). A stamp file
 holds the hash of the generated tree it was built from, so `ensure_built` rebuilds exactly when
-generated/ changed.
+generated/ changed. Processes that need the libraries at once (a campaign's sessions) build one at
+a time: `ensure_built` holds an exclusive lock (BUILD_ROOT/lmpc-<target>.lock, flock) while it
+checks and builds, so the others wait and find the build done (two that built the same directory
+together each removed the other's files: "Directory not empty: CMakeFiles").
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import shutil
 import subprocess
@@ -69,8 +74,22 @@ def shared_library(target: str = "native", source: Path | None = None, build_roo
     return built_library(target, source, build_root, solver)
 
 
+@contextlib.contextmanager
+def build_lock(target: str = "native", build_root: Path | None = None):
+    """Hold the exclusive lock of `target`'s build dir (module text) until the block ends."""
+    out = build_dir(target, build_root)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f"{out.name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        yield
+
+
 def ensure_built(target: str = "native", source: Path | None = None, build_root: Path | None = None) -> Path:
-    """The build dir for `target`, rebuilt first if it is missing or older than generated/."""
+    """The build dir for `target`, rebuilt first if it is missing or older than generated/ (one
+    process at a time: module text)."""
     if built_library(target, source, build_root) is not None:
         return build_dir(target, build_root)
-    return build(target, source, build_root)
+    with build_lock(target, build_root):
+        if built_library(target, source, build_root) is not None:  # built while this one waited
+            return build_dir(target, build_root)
+        return build(target, source, build_root)
