@@ -121,12 +121,11 @@ class LmpcStepping:
         due = now - self._last_plan_time >= self.gait_cfg.lmpc_period - 1e-9
         if (due or self._planned_stance != phase.stance) and (self._worker is None or self._worker.idle):
             self._last_plan_time = now
+            eta = self.gait.eta(self.planner.horizon, self.planner.cfg.nominal_ts / tick.k)  # the gait's schedule now
             if self._worker is not None:
-                eta = self.gait.eta(self.planner.horizon, self.planner.cfg.nominal_ts / tick.k)  # the gait's now
                 self._replan = (tick, phase, velocity_heading, eta, self._walk_sequence)
             else:
-                params = self._parameters(tick, phase, velocity_heading,
-                                          self.gait.eta(self.planner.horizon, self.planner.cfg.nominal_ts / tick.k))
+                params = self._parameters(tick, phase, velocity_heading, eta)
                 start = time.perf_counter_ns()
                 solution = self.planner.solve(params, now)
                 self.counters.lmpc_solve_us.append((time.perf_counter_ns() - start) * 1e-3)
